@@ -1,0 +1,60 @@
+//! Physical material parameters of a cloth, per unit area or width.
+
+use serde::{Deserialize, Serialize};
+
+/// A fabric in SI units. The model turns these into per-element constants from rest lengths and
+/// areas (see `model`), so the same material behaves the same at any mesh resolution.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Areal density, kg/m².
+    pub density: f64,
+    /// In-plane stretch stiffness (plane modulus × thickness), N/m.
+    pub stretch: f64,
+    /// In-plane shear stiffness, N/m.
+    pub shear: f64,
+    /// Bending rigidity per unit width, N·m (moment per width per curvature).
+    pub bending: f64,
+    /// Stiffness-proportional (Rayleigh) damping of the fabric's internal friction, s:
+    /// damping force = −damping · K · v. It does not slow rigid motion, so free fall stays free.
+    pub damping: f64,
+    /// Coulomb friction coefficient against colliders.
+    pub friction: f64,
+    /// Distance the cloth keeps off collider surfaces, m.
+    pub thickness: f64,
+}
+
+impl Material {
+    /// A plain cotton shirting: the reference scene's fabric.
+    pub fn cotton() -> Self {
+        Material {
+            density: 0.15,
+            stretch: 2000.0,
+            shear: 50.0,
+            bending: 5.0e-6,
+            damping: 2.0e-3,
+            friction: 0.8,
+            thickness: 2.0e-3,
+        }
+    }
+
+    /// Refuses parameters no fabric has; the message names the parameter and its unit.
+    pub fn validate(&self) -> Result<(), String> {
+        let checks: [(&str, f64, &str, bool); 7] = [
+            ("density", self.density, "kg/m²", self.density > 0.0),
+            ("stretch", self.stretch, "N/m", self.stretch > 0.0),
+            ("shear", self.shear, "N/m", self.shear >= 0.0),
+            ("bending", self.bending, "N·m", self.bending >= 0.0),
+            ("damping", self.damping, "s", self.damping >= 0.0),
+            ("friction", self.friction, "", self.friction >= 0.0),
+            ("thickness", self.thickness, "m", self.thickness > 0.0),
+        ];
+        for (name, value, unit, ok) in checks {
+            if !value.is_finite() || !ok {
+                let need = if matches!(name, "density" | "stretch" | "thickness") { "> 0" } else { ">= 0" };
+                return Err(format!("material `{name}` = {value} {unit} is out of range (must be finite and {need})"));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,207 @@
+//! The one triangle-mesh type that importers produce and the cloth model is built from.
+
+use std::collections::{BTreeMap, HashMap};
+
+use crate::Vec3;
+
+/// A welded triangle mesh in metres, +Y up.
+///
+/// `positions` are the simulation's particles; `triangles` index them counter-clockwise.
+/// `uvs`, when present, are one per welded vertex (the first copy the file gave) and only orient
+/// the warp/weft frame, so UV seams do not matter. `groups` name vertex sets (for pinning).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriMesh {
+    pub positions: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+    pub uvs: Option<Vec<[f64; 2]>>,
+    pub groups: BTreeMap<String, Vec<u32>>,
+}
+
+/// What is wrong with a mesh, naming the element; importers add the file and the file's own numbering.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum MeshIssue {
+    #[error("the mesh has no triangles")]
+    Empty,
+    #[error("vertex {vertex} has a non-finite coordinate ({x}, {y}, {z})")]
+    NonFinite { vertex: usize, x: f64, y: f64, z: f64 },
+    #[error("triangle {triangle} refers to vertex {index}, but there are only {count} vertices")]
+    IndexOutOfRange { triangle: usize, index: u32, count: usize },
+    #[error("triangle {triangle} is degenerate (area {area:.3e} m²)")]
+    Degenerate { triangle: usize, area: f64 },
+    #[error(
+        "the edge between vertices {a} and {b} is shared by more than two triangles ({triangles:?}); cloth must be a manifold surface"
+    )]
+    NonManifoldEdge { a: u32, b: u32, triangles: Vec<usize> },
+}
+
+impl MeshIssue {
+    /// The triangle the issue is about, if it is about one (importers map it to the file's face).
+    pub fn triangle(&self) -> Option<usize> {
+        match self {
+            MeshIssue::IndexOutOfRange { triangle, .. } | MeshIssue::Degenerate { triangle, .. } => {
+                Some(*triangle)
+            }
+            MeshIssue::NonManifoldEdge { triangles, .. } => triangles.last().copied(),
+            _ => None,
+        }
+    }
+}
+
+/// An undirected edge with the (one or two) triangles on it and the vertex opposite it in each.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Edge {
+    pub v: [u32; 2],
+    /// `(triangle, opposite vertex)` for the first and (for an interior edge) second triangle.
+    pub faces: [(u32, u32); 2],
+    pub face_count: u8,
+}
+
+impl TriMesh {
+    pub fn triangle_area(&self, t: usize) -> f64 {
+        let [a, b, c] = self.triangles[t].map(|i| self.positions[i as usize]);
+        0.5 * (b - a).cross(&(c - a)).norm()
+    }
+
+    pub fn area(&self) -> f64 {
+        (0..self.triangles.len()).map(|t| self.triangle_area(t)).sum()
+    }
+
+    /// Checks everything the cloth model relies on, so that building the model cannot panic.
+    pub fn check(&self) -> Result<(), MeshIssue> {
+        if self.triangles.is_empty() {
+            return Err(MeshIssue::Empty);
+        }
+        for (vertex, p) in self.positions.iter().enumerate() {
+            if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+                return Err(MeshIssue::NonFinite { vertex, x: p.x, y: p.y, z: p.z });
+            }
+        }
+        let count = self.positions.len();
+        // Degenerate means area tiny against the triangle's own longest edge squared.
+        for (triangle, tri) in self.triangles.iter().enumerate() {
+            if let Some(&index) = tri.iter().find(|&&i| i as usize >= count) {
+                return Err(MeshIssue::IndexOutOfRange { triangle, index, count });
+            }
+            let [a, b, c] = tri.map(|i| self.positions[i as usize]);
+            let area = 0.5 * (b - a).cross(&(c - a)).norm();
+            let longest = (b - a).norm_squared().max((c - b).norm_squared()).max((a - c).norm_squared());
+            if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || area <= 1e-9 * longest || area == 0.0 {
+                return Err(MeshIssue::Degenerate { triangle, area });
+            }
+        }
+        self.edges().map(|_| ())
+    }
+
+    /// The unique edges, in order of first appearance; fails on an edge with three or more triangles.
+    pub fn edges(&self) -> Result<Vec<Edge>, MeshIssue> {
+        let mut index: HashMap<(u32, u32), usize> = HashMap::with_capacity(self.triangles.len() * 2);
+        let mut edges: Vec<Edge> = Vec::with_capacity(self.triangles.len() * 3 / 2 + 8);
+        let mut extra: HashMap<usize, Vec<usize>> = HashMap::new();
+        for (t, tri) in self.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b, o) = (tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]);
+                let key = (a.min(b), a.max(b));
+                match index.get(&key) {
+                    None => {
+                        index.insert(key, edges.len());
+                        edges.push(Edge { v: [a, b], faces: [(t as u32, o), (u32::MAX, u32::MAX)], face_count: 1 });
+                    }
+                    Some(&e) => {
+                        let edge = &mut edges[e];
+                        if edge.face_count == 1 {
+                            edge.faces[1] = (t as u32, o);
+                            edge.face_count = 2;
+                        } else {
+                            let list = extra.entry(e).or_default();
+                            list.push(t);
+                            let mut triangles = vec![edge.faces[0].0 as usize, edge.faces[1].0 as usize];
+                            triangles.extend(list.iter().copied());
+                            return Err(MeshIssue::NonManifoldEdge { a: key.0, b: key.1, triangles });
+                        }
+                    }
+                }
+            }
+        }
+        Ok(edges)
+    }
+
+    /// Axis-aligned bounds `(min, max)`.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        let mut lo = Vec3::repeat(f64::INFINITY);
+        let mut hi = Vec3::repeat(f64::NEG_INFINITY);
+        for p in &self.positions {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        (lo, hi)
+    }
+}
+
+/// A square grid in the XZ plane at height `y`, `n` subdivisions a side, centred on the Y axis:
+/// `(n+1)²` vertices in row-major order (x fastest), each quad split along the same diagonal.
+/// UVs run 0..1 along x and z, so warp is +X and weft is +Z.
+pub fn grid(size: f64, n: usize, y: f64) -> TriMesh {
+    assert!(n >= 1, "a grid needs at least one subdivision");
+    let step = size / n as f64;
+    let half = size / 2.0;
+    let mut positions = Vec::with_capacity((n + 1) * (n + 1));
+    let mut uvs = Vec::with_capacity((n + 1) * (n + 1));
+    for j in 0..=n {
+        for i in 0..=n {
+            positions.push(Vec3::new(-half + i as f64 * step, y, -half + j as f64 * step));
+            uvs.push([i as f64 / n as f64, j as f64 / n as f64]);
+        }
+    }
+    let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+    let mut triangles = Vec::with_capacity(2 * n * n);
+    for j in 0..n {
+        for i in 0..n {
+            // Counter-clockwise seen from +Y, so normals point up.
+            triangles.push([id(i, j), id(i, j + 1), id(i + 1, j + 1)]);
+            triangles.push([id(i, j), id(i + 1, j + 1), id(i + 1, j)]);
+        }
+    }
+    let mut groups = BTreeMap::new();
+    groups.insert("corners".to_string(), vec![id(0, 0), id(n, 0), id(0, n), id(n, n)]);
+    groups.insert("edge_x0".to_string(), (0..=n).map(|j| id(0, j)).collect());
+    TriMesh { positions, triangles, uvs: Some(uvs), groups }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_counts_and_normals() {
+        let m = grid(2.0, 4, 1.0);
+        assert_eq!(m.positions.len(), 25);
+        assert_eq!(m.triangles.len(), 32);
+        assert!((m.area() - 4.0).abs() < 1e-12);
+        let e = m.edges().unwrap();
+        // n(n+1) edges each way plus n² diagonals.
+        assert_eq!(e.len(), 2 * 4 * 5 + 16);
+        for tri in &m.triangles {
+            let [a, b, c] = tri.map(|i| m.positions[i as usize]);
+            assert!((b - a).cross(&(c - a)).y > 0.0);
+        }
+        m.check().unwrap();
+    }
+
+    #[test]
+    fn issues_are_named() {
+        let mut m = grid(1.0, 1, 0.0);
+        m.triangles.push([0, 1, 9]);
+        assert!(matches!(m.check(), Err(MeshIssue::IndexOutOfRange { triangle: 2, index: 9, .. })));
+        let mut m = grid(1.0, 1, 0.0);
+        m.triangles.push([0, 0, 1]);
+        assert!(matches!(m.check(), Err(MeshIssue::Degenerate { triangle: 2, .. })));
+        let mut m = grid(1.0, 1, 0.0);
+        m.positions.push(Vec3::new(0.0, 5.0, 0.0));
+        m.triangles.push([0, 3, 4]);
+        // Edge 0-3 is the diagonal shared by both grid triangles; a third makes it non-manifold.
+        assert!(matches!(m.check(), Err(MeshIssue::NonManifoldEdge { a: 0, b: 3, .. })));
+        let mut m = grid(1.0, 1, 0.0);
+        m.positions[1].x = f64::NAN;
+        assert!(matches!(m.check(), Err(MeshIssue::NonFinite { vertex: 1, .. })));
+    }
+}

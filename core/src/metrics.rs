@@ -1,0 +1,99 @@
+//! Measurements of a cloth's state: strain, shadow area and the drape coefficient, penetration.
+
+use crate::collider::Collider;
+use crate::model::ClothModel;
+use crate::Vec3;
+
+/// Largest relative elongation `l/l₀ − 1` over the stretch springs, and that spring's index.
+pub fn max_edge_strain(model: &ClothModel, x: &[Vec3]) -> (f64, usize) {
+    let s = &model.stretch;
+    let mut worst = (f64::NEG_INFINITY, 0);
+    for i in 0..s.len() {
+        let strain = (x[s.b[i] as usize] - x[s.a[i] as usize]).norm() / s.rest_length[i] - 1.0;
+        if strain > worst.0 || strain.is_nan() {
+            worst = (strain, i);
+            if strain.is_nan() {
+                break;
+            }
+        }
+    }
+    worst
+}
+
+/// Area of the shadow the triangles cast straight down (−Y) onto the XZ plane, m²: the union of
+/// their projections, rasterised on square cells of side `cell` (m) at cell centres. The error is
+/// about the shadow's perimeter × cell / 2 at most.
+pub fn shadow_area(triangles: &[[u32; 3]], x: &[Vec3], cell: f64) -> f64 {
+    let (mut x0, mut z0, mut x1, mut z1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for p in x {
+        x0 = x0.min(p.x);
+        x1 = x1.max(p.x);
+        z0 = z0.min(p.z);
+        z1 = z1.max(p.z);
+    }
+    if !(x0.is_finite() && z0.is_finite() && x1.is_finite() && z1.is_finite()) {
+        return f64::NAN;
+    }
+    let (w, h) = (((x1 - x0) / cell).ceil() as usize + 1, ((z1 - z0) / cell).ceil() as usize + 1);
+    let mut covered = vec![false; w * h];
+    for tri in triangles {
+        let [a, b, c] = tri.map(|i| {
+            let p = x[i as usize];
+            [(p.x - x0) / cell, (p.z - z0) / cell]
+        });
+        let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]);
+        if area2.abs() < 1e-12 {
+            continue; // seen edge-on: it casts no area of its own
+        }
+        let s = area2.signum();
+        let edge = |p: [f64; 2], q: [f64; 2], u: f64, v: f64| s * ((q[0] - p[0]) * (v - p[1]) - (u - p[0]) * (q[1] - p[1]));
+        let (lo_i, hi_i) = (a[0].min(b[0]).min(c[0]).floor().max(0.0) as usize, a[0].max(b[0]).max(c[0]).ceil() as usize);
+        let (lo_j, hi_j) = (a[1].min(b[1]).min(c[1]).floor().max(0.0) as usize, a[1].max(b[1]).max(c[1]).ceil() as usize);
+        for j in lo_j..=hi_j.min(h - 1) {
+            for i in lo_i..=hi_i.min(w - 1) {
+                let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
+                if edge(a, b, u, v) >= 0.0 && edge(b, c, u, v) >= 0.0 && edge(c, a, u, v) >= 0.0 {
+                    covered[j * w + i] = true;
+                }
+            }
+        }
+    }
+    covered.iter().filter(|&&c| c).count() as f64 * cell * cell
+}
+
+/// The seed's Formula 1 (Cusick): D = (A − πR²) / (A₀ − πR²) × 100 %, with A the shadow area,
+/// R the support's radius and A₀ the flat cloth's area.
+pub fn drape_coefficient(shadow: f64, support_radius: f64, flat_area: f64) -> f64 {
+    let support = std::f64::consts::PI * support_radius * support_radius;
+    (shadow - support) / (flat_area - support) * 100.0
+}
+
+/// Deepest a particle is inside the collider, m (0 when none is).
+pub fn penetration(collider: &Collider, x: &[Vec3]) -> f64 {
+    x.iter()
+        .filter(|p| collider.may_touch(p, 0.0))
+        .map(|p| -collider.signed_distance(p).0)
+        .fold(0.0, f64::max)
+}
+
+pub fn lowest_height(x: &[Vec3]) -> f64 {
+    x.iter().map(|p| p.y).fold(f64::INFINITY, f64::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::grid;
+
+    #[test]
+    fn shadow_of_a_flat_square_and_a_folded_one() {
+        let m = grid(2.0, 8, 1.0);
+        let a = shadow_area(&m.triangles, &m.positions, 0.005);
+        assert!((a - 4.0).abs() < 0.03, "{a}");
+        // Fold the half x > 0 over onto the other: the shadow halves.
+        let folded: Vec<Vec3> = m.positions.iter().map(|p| if p.x > 0.0 { Vec3::new(-p.x, p.y + 0.01, p.z) } else { *p }).collect();
+        let b = shadow_area(&m.triangles, &folded, 0.005);
+        assert!((b - 2.0).abs() < 0.03, "{b}");
+        assert!((drape_coefficient(4.0, 0.5, 4.0) - 100.0).abs() < 1e-12);
+    }
+}

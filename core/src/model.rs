@@ -1,0 +1,286 @@
+//! The cloth model: what a cloth *is* (particles, springs, hinges, shear elements, rest state).
+//! Built once from a mesh and a material; shared by every solver; never changed by a step.
+
+use std::collections::HashSet;
+
+use serde::{Deserialize, Serialize};
+
+use crate::hinge;
+use crate::material::Material;
+use crate::mesh::{MeshIssue, TriMesh};
+use crate::Vec3;
+
+/// How a cloth resists bending.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BendingModel {
+    /// A dihedral-angle hinge per pair of adjacent triangles (Haumann–Parent, Bridson et al. 2003).
+    #[default]
+    Hinges,
+    /// A spring to the next-but-one particle along straight mesh lines: the layout of the four
+    /// packages in the seed thesis (section 4.3.1), for quad meshes. Bend springs have no linear
+    /// stiffness about the flat state, so they under-resist small curvatures.
+    BendSprings,
+    /// No bending resistance (a catenary net).
+    None,
+}
+
+/// Springs in structure-of-arrays form: `f_a = −k (|x_a − x_b| − rest) d̂`.
+#[derive(Clone, Debug, Default)]
+pub struct Springs {
+    pub a: Vec<u32>,
+    pub b: Vec<u32>,
+    pub rest_length: Vec<f64>,
+    pub stiffness: Vec<f64>,
+}
+
+impl Springs {
+    pub fn len(&self) -> usize {
+        self.a.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.a.is_empty()
+    }
+    fn push(&mut self, a: u32, b: u32, rest_length: f64, stiffness: f64) {
+        self.a.push(a);
+        self.b.push(b);
+        self.rest_length.push(rest_length);
+        self.stiffness.push(stiffness);
+    }
+}
+
+/// Dihedral hinges: `v = [edge0, edge1, wing1, wing2]`, energy ½ k (θ − rest_angle)².
+#[derive(Clone, Debug, Default)]
+pub struct Hinges {
+    pub v: Vec<[u32; 4]>,
+    pub rest_angle: Vec<f64>,
+    pub stiffness: Vec<f64>,
+}
+
+/// In-plane shear per triangle (Baraff–Witkin): with the deformation gradient's warp and weft
+/// columns `w_u = Σ du_i x_i`, `w_v = Σ dv_i x_i` (unit and orthogonal at rest), the shear
+/// condition is `C = w_u · w_v` and the energy ½ k C², `k = shear stiffness × rest area`.
+#[derive(Clone, Debug, Default)]
+pub struct ShearElements {
+    pub v: Vec<[u32; 3]>,
+    pub du: Vec<[f64; 3]>,
+    pub dv: Vec<[f64; 3]>,
+    pub stiffness: Vec<f64>,
+}
+
+/// Why a model could not be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    #[error(transparent)]
+    Mesh(#[from] MeshIssue),
+    #[error("{0}")]
+    Material(String),
+    #[error("pinned vertex {index} does not exist (the mesh has {count} vertices)")]
+    PinOutOfRange { index: u32, count: usize },
+}
+
+/// An immutable cloth: particles with lumped mass, elements with per-element constants.
+#[derive(Clone, Debug)]
+pub struct ClothModel {
+    pub rest_positions: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+    /// Lumped mass: density × one third of the area of the vertex's triangles, kg.
+    pub lumped_mass: Vec<f64>,
+    pub pinned: Vec<bool>,
+    pub stretch: Springs,
+    pub bend_springs: Springs,
+    pub hinges: Hinges,
+    pub shear: ShearElements,
+    pub material: Material,
+    pub bending_model: BendingModel,
+}
+
+impl ClothModel {
+    /// Builds the model. Constants (with `A_e` the rest areas next to an element, `l` its rest length):
+    /// - stretch spring per edge: `k = (8/9) Y (A₁ + A₂) / l²`, which gives an equilateral mesh the
+    ///   plane stiffness `C₁₁₁₁ = Y` exactly and any mesh that value averaged over directions;
+    /// - hinge per interior edge: `k = 2 B l² / (A₁ + A₂)`, so that ½ k θ² sums to ∫ ½ B κ² dA
+    ///   (exact on equilateral meshes, direction-averaged on others);
+    /// - shear element per triangle: `k = G A`;
+    /// - bend spring across a straight line of two edges of length `h`: `k = B / h²` (a convention).
+    pub fn new(mesh: &TriMesh, material: &Material, pins: &[u32], bending_model: BendingModel) -> Result<Self, ModelError> {
+        mesh.check()?;
+        material.validate().map_err(ModelError::Material)?;
+        let n = mesh.positions.len();
+        let x = &mesh.positions;
+        let area: Vec<f64> = (0..mesh.triangles.len()).map(|t| mesh.triangle_area(t)).collect();
+
+        let mut lumped_mass = vec![0.0; n];
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            for &i in tri {
+                lumped_mass[i as usize] += material.density * area[t] / 3.0;
+            }
+        }
+
+        let edges = mesh.edges()?;
+        let mut stretch = Springs::default();
+        let mut hinges = Hinges::default();
+        for e in &edges {
+            let [a, b] = e.v;
+            let l = (x[b as usize] - x[a as usize]).norm();
+            let areas: f64 = e.faces[..e.face_count as usize].iter().map(|f| area[f.0 as usize]).sum();
+            stretch.push(a, b, l, (8.0 / 9.0) * material.stretch * areas / (l * l));
+            if e.face_count == 2 && bending_model == BendingModel::Hinges && material.bending > 0.0 {
+                // Wing 1 lies in the triangle that runs a→b, wing 2 in the one that runs b→a.
+                let v = [a, b, e.faces[0].1, e.faces[1].1];
+                let p = v.map(|i| x[i as usize]);
+                hinges.v.push(v);
+                hinges.rest_angle.push(hinge::angle(&p));
+                hinges.stiffness.push(2.0 * material.bending * l * l / areas);
+            }
+        }
+
+        let mut bend_springs = Springs::default();
+        if bending_model == BendingModel::BendSprings && material.bending > 0.0 {
+            let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+            for e in &edges {
+                neighbours[e.v[0] as usize].push(e.v[1]);
+                neighbours[e.v[1] as usize].push(e.v[0]);
+            }
+            let mut seen: HashSet<(u32, u32)> = edges.iter().map(|e| (e.v[0].min(e.v[1]), e.v[0].max(e.v[1]))).collect();
+            for (j, nb) in neighbours.iter().enumerate() {
+                for (s, &i) in nb.iter().enumerate() {
+                    for &k in &nb[s + 1..] {
+                        let (di, dk) = (x[i as usize] - x[j], x[k as usize] - x[j]);
+                        // Straight through j: the two edges continue one mesh line.
+                        if di.normalize().dot(&dk.normalize()) < -0.985 && seen.insert((i.min(k), i.max(k))) {
+                            let h = 0.5 * (di.norm() + dk.norm());
+                            bend_springs.push(i, k, (x[k as usize] - x[i as usize]).norm(), material.bending / (h * h));
+                        }
+                    }
+                }
+            }
+        }
+
+        let mut shear = ShearElements::default();
+        if material.shear > 0.0 {
+            for (t, tri) in mesh.triangles.iter().enumerate() {
+                let (du, dv) = warp_weft_coefficients(mesh, t);
+                shear.v.push(*tri);
+                shear.du.push(du);
+                shear.dv.push(dv);
+                shear.stiffness.push(material.shear * area[t]);
+            }
+        }
+
+        let mut pinned = vec![false; n];
+        for &p in pins {
+            *pinned.get_mut(p as usize).ok_or(ModelError::PinOutOfRange { index: p, count: n })? = true;
+        }
+
+        Ok(ClothModel {
+            rest_positions: mesh.positions.clone(),
+            triangles: mesh.triangles.clone(),
+            lumped_mass,
+            pinned,
+            stretch,
+            bend_springs,
+            hinges,
+            shear,
+            material: material.clone(),
+            bending_model,
+        })
+    }
+
+    pub fn particle_count(&self) -> usize {
+        self.rest_positions.len()
+    }
+
+    pub fn total_mass(&self) -> f64 {
+        self.lumped_mass.iter().sum()
+    }
+}
+
+/// Coefficients with `w_u = Σ du_i x_i`, `w_v = Σ dv_i x_i` for triangle `t`: the deformation
+/// gradient's columns along warp and weft, in metres, so both are unit vectors at rest.
+/// Warp follows the UVs' u direction where the mesh has UVs, else world +X projected on the
+/// triangle (else its first edge).
+fn warp_weft_coefficients(mesh: &TriMesh, t: usize) -> ([f64; 3], [f64; 3]) {
+    let tri = mesh.triangles[t];
+    let [p0, p1, p2] = tri.map(|i| mesh.positions[i as usize]);
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    let normal = e1.cross(&e2).normalize();
+    let mut warp = None;
+    if let Some(uv) = &mesh.uvs {
+        let [a, b, c] = tri.map(|i| uv[i as usize]);
+        let (du1, dv1, du2, dv2) = (b[0] - a[0], b[1] - a[1], c[0] - a[0], c[1] - a[1]);
+        let det = du1 * dv2 - du2 * dv1;
+        if det.abs() > 1e-14 {
+            // ∂x/∂u from the UV map; only its direction is used.
+            let dxdu = (e1 * dv2 - e2 * dv1) / det;
+            let inplane = dxdu - normal * normal.dot(&dxdu);
+            if inplane.norm() > 1e-12 {
+                warp = Some(inplane.normalize());
+            }
+        }
+    }
+    let warp = warp.unwrap_or_else(|| {
+        let x = Vec3::x();
+        let inplane = x - normal * normal.dot(&x);
+        if inplane.norm() > 1e-3 {
+            inplane.normalize()
+        } else {
+            e1.normalize()
+        }
+    });
+    let weft = normal.cross(&warp);
+    // 2D rest coordinates in the (warp, weft) frame; invert [u1 u2; v1 v2].
+    let (u1, v1, u2, v2) = (e1.dot(&warp), e1.dot(&weft), e2.dot(&warp), e2.dot(&weft));
+    let det = u1 * v2 - u2 * v1;
+    // [w_u w_v] = [e1 e2] · inv, inv = [v2 −u2; −v1 u1] / det.
+    let (i00, i01, i10, i11) = (v2 / det, -u2 / det, -v1 / det, u1 / det);
+    ([-(i00 + i10), i00, i10], [-(i01 + i11), i01, i11])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::grid;
+
+    #[test]
+    fn grid_model_counts_and_mass() {
+        let n = 10;
+        let mesh = grid(2.4, n, 1.1);
+        let m = ClothModel::new(&mesh, &Material::cotton(), &[], BendingModel::Hinges).unwrap();
+        assert_eq!(m.particle_count(), (n + 1) * (n + 1));
+        assert_eq!(m.stretch.len(), 2 * n * (n + 1) + n * n);
+        // Interior edges: all edges minus the 4n on the boundary.
+        assert_eq!(m.hinges.v.len(), 2 * n * (n + 1) + n * n - 4 * n);
+        assert_eq!(m.shear.v.len(), 2 * n * n);
+        assert!((m.total_mass() - 0.15 * 2.4 * 2.4).abs() < 1e-12);
+        assert!(m.hinges.rest_angle.iter().all(|a| a.abs() < 1e-12));
+        let springs = ClothModel::new(&mesh, &Material::cotton(), &[], BendingModel::BendSprings).unwrap();
+        // Along x and z: (n−1)(n+1) each way; along the diagonals: (n−1)².
+        assert_eq!(springs.bend_springs.len(), 2 * (n - 1) * (n + 1) + (n - 1) * (n - 1));
+        assert!(springs.hinges.v.is_empty());
+    }
+
+    #[test]
+    fn warp_weft_columns_are_unit_at_rest() {
+        let mesh = grid(1.0, 3, 0.0);
+        let m = ClothModel::new(&mesh, &Material::cotton(), &[], BendingModel::None).unwrap();
+        for (t, v) in m.shear.v.iter().enumerate() {
+            let p = v.map(|i| m.rest_positions[i as usize]);
+            let wu: Vec3 = (0..3).map(|k| p[k] * m.shear.du[t][k]).sum();
+            let wv: Vec3 = (0..3).map(|k| p[k] * m.shear.dv[t][k]).sum();
+            assert!((wu - Vec3::x()).norm() < 1e-9, "{wu:?}");
+            assert!((wv.norm() - 1.0).abs() < 1e-9 && wu.dot(&wv).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn bad_pins_and_materials_are_refused() {
+        let mesh = grid(1.0, 2, 0.0);
+        assert_eq!(
+            ClothModel::new(&mesh, &Material::cotton(), &[99], BendingModel::Hinges).unwrap_err(),
+            ModelError::PinOutOfRange { index: 99, count: 9 }
+        );
+        let bad = Material { density: -1.0, ..Material::cotton() };
+        assert!(ClothModel::new(&mesh, &bad, &[], BendingModel::Hinges).is_err());
+    }
+}

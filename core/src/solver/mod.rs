@@ -1,0 +1,117 @@
+//! Solvers advance a `ClothState` by one substep. They own only scratch buffers, so any solver
+//! runs any model, and the same model can be charted against several solvers.
+
+mod implicit;
+
+pub use implicit::ImplicitEuler;
+
+use serde::{Deserialize, Serialize};
+
+use crate::collider::Collider;
+use crate::model::ClothModel;
+use crate::state::ClothState;
+use crate::Vec3;
+
+/// What the world around a cloth is during a substep.
+pub struct Environment<'a> {
+    pub gravity: Vec3,
+    pub colliders: &'a [Collider],
+    pub air: Air,
+}
+
+/// Still air: each particle feels the pressure drag of its share of the cloth moving through it,
+/// f = −½ ρ C_d A |v·n| (v·n) n (the seed's Formula 17 with no wind), with A one third of the
+/// area of its triangles and n its normal. `density = 0` is vacuum.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Air {
+    /// kg/m³ (1.2 at sea level and 20 °C).
+    pub density: f64,
+    /// Pressure-drag coefficient of a plate moving along its normal (about 1.2 for a square plate).
+    pub drag_coefficient: f64,
+}
+
+impl Default for Air {
+    fn default() -> Self {
+        Air { density: 1.2, drag_coefficient: 1.2 }
+    }
+}
+
+impl Air {
+    pub fn vacuum() -> Self {
+        Air { density: 0.0, drag_coefficient: 0.0 }
+    }
+}
+
+/// Work a substep did, summed over a frame for the statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StepStats {
+    pub substeps: usize,
+    pub linear_iterations: usize,
+    pub contacts: usize,
+}
+
+impl std::ops::AddAssign for StepStats {
+    fn add_assign(&mut self, o: Self) {
+        self.substeps += o.substeps;
+        self.linear_iterations += o.linear_iterations;
+        self.contacts += o.contacts;
+    }
+}
+
+pub trait Solver: Send {
+    /// The name used in scene files and on the command line.
+    fn name(&self) -> &'static str;
+    /// Advances `state` by `dt` seconds, contacts included.
+    fn step(&mut self, model: &ClothModel, state: &mut ClothState, env: &Environment, dt: f64) -> StepStats;
+}
+
+/// The solver methods weft offers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Backward Euler, one Newton step per substep, filtered preconditioned conjugate gradients.
+    #[default]
+    Implicit,
+}
+
+impl Method {
+    pub const ALL: [Method; 1] = [Method::Implicit];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Implicit => "implicit",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == name)
+    }
+}
+
+/// Solver settings shared by scene files and the command line.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSettings {
+    pub method: Method,
+    /// Substeps per frame.
+    pub substeps: usize,
+    /// Relative residual at which the linear solve stops.
+    pub tolerance: f64,
+    /// Most linear iterations per substep.
+    pub max_iterations: usize,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings { method: Method::Implicit, substeps: 4, tolerance: 1e-3, max_iterations: 200 }
+    }
+}
+
+impl SolverSettings {
+    pub fn build(&self, model: &ClothModel) -> Box<dyn Solver> {
+        match self.method {
+            Method::Implicit => Box::new(ImplicitEuler::new(model, self.tolerance, self.max_iterations)),
+        }
+    }
+}

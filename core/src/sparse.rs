@@ -1,0 +1,120 @@
+//! Block-sparse (3×3 blocks) symmetric matrices with a pattern fixed by the model's elements,
+//! and the deterministic parallel kernels the implicit solver needs.
+
+use nalgebra::Matrix3;
+use rayon::prelude::*;
+
+use crate::Vec3;
+
+pub type Block = Matrix3<f64>;
+
+/// Rows handed to one rayon task: large enough to amortise the task, small enough to balance.
+const ROWS_PER_TASK: usize = 1024;
+/// Shortest run of particles worth splitting across threads (below it, one thread does it).
+pub const MIN_PAR_LEN: usize = 2048;
+
+/// Compressed block rows: row `i` holds blocks `row_start[i]..row_start[i+1]` at columns `cols`.
+#[derive(Clone, Debug, Default)]
+pub struct BlockPattern {
+    pub row_start: Vec<u32>,
+    pub cols: Vec<u32>,
+    pub diagonal: Vec<u32>,
+}
+
+impl BlockPattern {
+    /// The pattern coupling every pair of vertices within each element (vertex lists).
+    pub fn from_elements<'a>(n: usize, elements: impl Iterator<Item = &'a [u32]>) -> Self {
+        let mut rows: Vec<Vec<u32>> = (0..n as u32).map(|i| vec![i]).collect();
+        for e in elements {
+            for &a in e {
+                for &b in e {
+                    if a != b {
+                        rows[a as usize].push(b);
+                    }
+                }
+            }
+        }
+        let mut p = BlockPattern { row_start: Vec::with_capacity(n + 1), ..Default::default() };
+        p.row_start.push(0);
+        for (i, row) in rows.iter_mut().enumerate() {
+            row.sort_unstable();
+            row.dedup();
+            let start = p.cols.len();
+            p.diagonal.push((start + row.binary_search(&(i as u32)).unwrap()) as u32);
+            p.cols.extend_from_slice(row);
+            p.row_start.push(p.cols.len() as u32);
+        }
+        p
+    }
+
+    /// The slot of block (row, col); the pair must be in the pattern.
+    pub fn slot(&self, row: u32, col: u32) -> u32 {
+        let (s, e) = (self.row_start[row as usize] as usize, self.row_start[row as usize + 1] as usize);
+        s as u32 + self.cols[s..e].binary_search(&col).expect("pair outside the block pattern") as u32
+    }
+
+    /// Slots of all `(a, b)` pairs of an element, row-major.
+    pub fn element_slots<const N: usize, const M: usize>(&self, v: &[u32; N]) -> [u32; M] {
+        debug_assert_eq!(N * N, M);
+        let mut out = [0u32; M];
+        for (i, &a) in v.iter().enumerate() {
+            for (j, &b) in v.iter().enumerate() {
+                out[i * N + j] = self.slot(a, b);
+            }
+        }
+        out
+    }
+
+    pub fn rows(&self) -> usize {
+        self.diagonal.len()
+    }
+}
+
+/// y = A x.
+pub fn multiply(p: &BlockPattern, values: &[Block], x: &[Vec3], y: &mut [Vec3]) {
+    y.par_chunks_mut(ROWS_PER_TASK).enumerate().for_each(|(chunk, ys)| {
+        let first = chunk * ROWS_PER_TASK;
+        for (k, yi) in ys.iter_mut().enumerate() {
+            let i = first + k;
+            let (s, e) = (p.row_start[i] as usize, p.row_start[i + 1] as usize);
+            let mut acc = Vec3::zeros();
+            for slot in s..e {
+                acc += values[slot] * x[p.cols[slot] as usize];
+            }
+            *yi = acc;
+        }
+    });
+}
+
+/// Σ a_i · b_i, summed in fixed chunks and then in order, so the result does not depend on the
+/// thread count or on scheduling (bit-identical bakes).
+pub fn dot(a: &[Vec3], b: &[Vec3]) -> f64 {
+    let partial: Vec<f64> = a
+        .par_chunks(ROWS_PER_TASK)
+        .zip(b.par_chunks(ROWS_PER_TASK))
+        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x.dot(y)).sum::<f64>())
+        .collect();
+    partial.iter().sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pattern_and_multiply() {
+        let p = BlockPattern::from_elements(4, [&[0u32, 1][..], &[1, 2, 3][..]].into_iter());
+        assert_eq!(p.cols, vec![0, 1, 0, 1, 2, 3, 1, 2, 3, 1, 2, 3]);
+        let mut values = vec![Block::zeros(); p.cols.len()];
+        for i in 0..4 {
+            values[p.diagonal[i] as usize] = Block::identity() * (i + 1) as f64;
+        }
+        values[p.slot(0, 1) as usize] = Block::identity();
+        let x = vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0), Vec3::zeros(), Vec3::zeros()];
+        let mut y = vec![Vec3::zeros(); 4];
+        multiply(&p, &values, &x, &mut y);
+        assert_eq!(y[0], Vec3::new(1.0, 1.0, 0.0));
+        assert_eq!(y[1], Vec3::new(0.0, 2.0, 0.0));
+        assert_eq!(dot(&x, &y), 3.0);
+    }
+}

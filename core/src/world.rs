@@ -1,0 +1,118 @@
+//! The world: cloths, colliders and gravity, stepped frame by frame with stability checks.
+
+use crate::collider::Collider;
+use crate::metrics;
+use crate::model::ClothModel;
+use crate::solver::{Air, Environment, Method, Solver, SolverSettings, StepStats};
+use crate::state::ClothState;
+use crate::Vec3;
+
+pub struct Cloth {
+    pub name: String,
+    pub model: ClothModel,
+    pub state: ClothState,
+    solver: Box<dyn Solver>,
+}
+
+/// Where a bake is judged to have gone unstable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StabilityLimits {
+    /// Largest edge strain (l/l₀ − 1) that a cloth may reach.
+    pub max_strain: f64,
+    /// Largest particle speed, m/s.
+    pub max_speed: f64,
+}
+
+impl Default for StabilityLimits {
+    fn default() -> Self {
+        StabilityLimits { max_strain: 1.0, max_speed: 200.0 }
+    }
+}
+
+/// A bake that went unstable: where, why, and what to change.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("the simulation went unstable at frame {frame} (cloth `{cloth}`): {cause}. Remedy: {remedy}")]
+pub struct Unstable {
+    pub frame: usize,
+    pub cloth: String,
+    pub cause: String,
+    pub remedy: String,
+}
+
+/// Per-frame statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FrameStats {
+    pub work: StepStats,
+    pub max_strain: f64,
+    pub max_speed: f64,
+}
+
+pub struct World {
+    pub cloths: Vec<Cloth>,
+    pub colliders: Vec<Collider>,
+    pub gravity: Vec3,
+    pub air: Air,
+    pub settings: SolverSettings,
+    pub limits: StabilityLimits,
+    /// Frames stepped so far.
+    pub frame: usize,
+}
+
+impl World {
+    pub fn new(gravity: Vec3, colliders: Vec<Collider>, settings: SolverSettings) -> Self {
+        World { cloths: Vec::new(), colliders, gravity, air: Air::default(), settings, limits: StabilityLimits::default(), frame: 0 }
+    }
+
+    pub fn add_cloth(&mut self, name: impl Into<String>, model: ClothModel) {
+        let state = ClothState::at_rest(&model);
+        let solver = self.settings.build(&model);
+        self.cloths.push(Cloth { name: name.into(), model, state, solver });
+    }
+
+    /// Advances every cloth by one frame of `frame_time` seconds in `settings.substeps` substeps.
+    /// On instability the state is left as it was stepped and the error names frame and cause.
+    pub fn step_frame(&mut self, frame_time: f64) -> Result<FrameStats, Unstable> {
+        let substeps = self.settings.substeps.max(1);
+        let h = frame_time / substeps as f64;
+        let env = Environment { gravity: self.gravity, colliders: &self.colliders, air: self.air };
+        let mut stats = FrameStats::default();
+        self.frame += 1;
+        for cloth in &mut self.cloths {
+            for _ in 0..substeps {
+                stats.work += cloth.solver.step(&cloth.model, &mut cloth.state, &env, h);
+            }
+            let (strain, spring) = metrics::max_edge_strain(&cloth.model, &cloth.state.positions);
+            let speed = cloth.state.max_speed();
+            stats.max_strain = stats.max_strain.max(strain);
+            stats.max_speed = stats.max_speed.max(speed);
+            let finite = cloth.state.positions.iter().chain(&cloth.state.velocities).all(|v| v.iter().all(|c| c.is_finite()));
+            let cause = if !finite || strain.is_nan() {
+                Some("a position or velocity is no longer a finite number".to_string())
+            } else if strain > self.limits.max_strain {
+                let s = &cloth.model.stretch;
+                Some(format!(
+                    "the edge between vertices {} and {} is stretched by {:.0} % (limit {:.0} %)",
+                    s.a[spring],
+                    s.b[spring],
+                    strain * 100.0,
+                    self.limits.max_strain * 100.0
+                ))
+            } else if speed > self.limits.max_speed {
+                Some(format!("a particle moves at {speed:.1} m/s (limit {:.1} m/s)", self.limits.max_speed))
+            } else {
+                None
+            };
+            if let Some(cause) = cause {
+                let remedy = match self.settings.method {
+                    Method::Implicit => format!(
+                        "raise [solver] substeps to {} (or max_iterations above {}), or check pins and colliders for a cloth caught between them",
+                        substeps * 2,
+                        self.settings.max_iterations
+                    ),
+                };
+                return Err(Unstable { frame: self.frame, cloth: cloth.name.clone(), cause, remedy });
+            }
+        }
+        Ok(stats)
+    }
+}

@@ -1,0 +1,66 @@
+//! Vertex caches and their readers. Exporters see only positions per frame, in the vertex
+//! order of the user's file, plus the rest mesh's faces; every file is written under a
+//! temporary name and renamed into place when complete.
+
+pub mod obj;
+pub mod pc2;
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: io::Error },
+    #[error("{path}: {message}")]
+    Format { path: PathBuf, message: String },
+}
+
+impl ExportError {
+    pub fn io(path: &Path, source: io::Error) -> Self {
+        ExportError::Io { path: path.to_path_buf(), source }
+    }
+    pub fn format(path: &Path, message: impl Into<String>) -> Self {
+        ExportError::Format { path: path.to_path_buf(), message: message.into() }
+    }
+}
+
+/// The temporary name a file is written under before it is renamed to `path`.
+pub fn temporary_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".{}.tmp", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Writes a whole file atomically: `fill` writes to a temporary file, which replaces `path` only
+/// once it is complete and flushed.
+pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> Result<(), ExportError> {
+    let tmp = temporary_path(path);
+    let result = (|| {
+        let mut w = BufWriter::new(File::create(&tmp)?);
+        fill(&mut w)?;
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        ExportError::io(path, e)
+    })
+}
+
+/// Positions of one frame in the file's own vertex order: `file_to_sim[k]` is the simulated
+/// particle for the file's vertex `k` (welded seams copy one particle to every split vertex).
+pub fn in_file_order(positions: &[[f32; 3]], file_to_sim: &[u32]) -> Vec<[f32; 3]> {
+    file_to_sim.iter().map(|&i| positions[i as usize]).collect()
+}
+
+pub(crate) fn write_f32s(w: &mut impl Write, values: &[[f32; 3]], big_endian: bool) -> io::Result<()> {
+    let mut buf = Vec::with_capacity(values.len() * 12);
+    for p in values {
+        for c in p {
+            buf.extend_from_slice(&if big_endian { c.to_be_bytes() } else { c.to_le_bytes() });
+        }
+    }
+    w.write_all(&buf)
+}

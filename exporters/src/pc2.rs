@@ -1,0 +1,129 @@
+//! PC2 point caches (3ds Max, Blender, Marvelous Designer): little-endian, a 32-byte header
+//! `"POINTCACHE2\0"`, version 1, vertex count, start frame, sample rate, sample count, then
+//! `samples × vertices × 3` floats.
+
+use std::fs::File;
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use crate::{temporary_path, write_f32s, ExportError};
+
+const MAGIC: &[u8; 12] = b"POINTCACHE2\0";
+const HEADER: usize = 32;
+
+/// A PC2 cache written frame by frame. Until `finish`, only the temporary file exists.
+pub struct Pc2Writer {
+    path: PathBuf,
+    tmp: PathBuf,
+    file: BufWriter<File>,
+    vertices: usize,
+    samples: u32,
+}
+
+impl Pc2Writer {
+    /// `start` is the first sample's frame number, `sample_rate` the frames between samples.
+    pub fn create(path: &Path, vertices: usize, start: f32, sample_rate: f32) -> Result<Self, ExportError> {
+        let tmp = temporary_path(path);
+        let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(path, e))?);
+        let mut header = Vec::with_capacity(HEADER);
+        header.extend_from_slice(MAGIC);
+        header.extend_from_slice(&1i32.to_le_bytes());
+        header.extend_from_slice(&(vertices as i32).to_le_bytes());
+        header.extend_from_slice(&start.to_le_bytes());
+        header.extend_from_slice(&sample_rate.to_le_bytes());
+        header.extend_from_slice(&0i32.to_le_bytes());
+        file.write_all(&header).map_err(|e| ExportError::io(path, e))?;
+        Ok(Pc2Writer { path: path.to_path_buf(), tmp, file, vertices, samples: 0 })
+    }
+
+    pub fn write_frame(&mut self, positions: &[[f32; 3]]) -> Result<(), ExportError> {
+        assert_eq!(positions.len(), self.vertices, "frame has the wrong vertex count");
+        if let Some(bad) = positions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(ExportError::format(&self.path, format!("refusing to write a non-finite position (vertex {bad})")));
+        }
+        write_f32s(&mut self.file, positions, false).map_err(|e| ExportError::io(&self.path, e))?;
+        self.samples += 1;
+        Ok(())
+    }
+
+    /// Writes the sample count into the header and renames the file into place.
+    pub fn finish(self) -> Result<(), ExportError> {
+        let Pc2Writer { path, tmp, file, samples, .. } = self;
+        let done = (|| {
+            let mut f = file.into_inner().map_err(|e| e.into_error())?;
+            f.seek(SeekFrom::Start(28))?;
+            f.write_all(&(samples as i32).to_le_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, &path)
+        })();
+        done.map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            ExportError::io(&path, e)
+        })
+    }
+}
+
+/// A PC2 cache read back.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pc2 {
+    pub vertices: usize,
+    pub start: f32,
+    pub sample_rate: f32,
+    pub frames: Vec<Vec<[f32; 3]>>,
+}
+
+pub fn read(path: &Path) -> Result<Pc2, ExportError> {
+    let mut bytes = Vec::new();
+    File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(|e| ExportError::io(path, e))?;
+    if bytes.len() < HEADER || &bytes[..12] != MAGIC {
+        return Err(ExportError::format(path, "not a PC2 file (no POINTCACHE2 header)"));
+    }
+    let int = |o: usize| i32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
+    let float = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
+    let (vertices, samples) = (int(16), int(28));
+    if vertices < 0 || samples < 0 {
+        return Err(ExportError::format(path, format!("negative vertex ({vertices}) or sample ({samples}) count")));
+    }
+    let (vertices, samples) = (vertices as usize, samples as usize);
+    let need = HEADER + vertices * samples * 12;
+    if bytes.len() != need {
+        return Err(ExportError::format(
+            path,
+            format!("{} bytes, but {vertices} vertices × {samples} samples need {need} (truncated or wrong endianness?)", bytes.len()),
+        ));
+    }
+    let frames = (0..samples)
+        .map(|s| {
+            (0..vertices)
+                .map(|v| {
+                    let o = HEADER + (s * vertices + v) * 12;
+                    [float(o), float(o + 4), float(o + 8)]
+                })
+                .collect()
+        })
+        .collect();
+    Ok(Pc2 { vertices, start: float(20), sample_rate: float(24), frames })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_truncation() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.pc2");
+        let mut w = Pc2Writer::create(&path, 2, 0.0, 1.0).unwrap();
+        assert!(!path.exists(), "nothing under the final name before finish");
+        w.write_frame(&[[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]).unwrap();
+        w.write_frame(&[[1.0, 1.0, 2.0], [3.0, 4.5, 5.0]]).unwrap();
+        assert!(w.write_frame(&[[f32::NAN, 0.0, 0.0], [0.0; 3]]).is_err());
+        w.finish().unwrap();
+        let c = read(&path).unwrap();
+        assert_eq!((c.vertices, c.frames.len()), (2, 2));
+        assert_eq!(c.frames[1][1], [3.0, 4.5, 5.0]);
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 4]).unwrap();
+        assert!(read(&path).unwrap_err().to_string().contains("truncated"));
+    }
+}

@@ -1,0 +1,87 @@
+//! Meshes from files into weft's one triangle mesh type, with a map back to the file's own
+//! vertex order (caches are written in that order) and errors that name the file and element.
+
+pub mod obj;
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use weft_core::{MeshIssue, TriMesh};
+
+/// A mesh as read from a file, welded for simulation.
+#[derive(Clone, Debug)]
+pub struct ImportedMesh {
+    pub mesh: TriMesh,
+    /// For each vertex of the file, in the file's order, the simulated particle it follows.
+    pub file_to_sim: Vec<u32>,
+    /// The file's faces as it gave them (polygons, 0-based file vertex indices), for writing back.
+    pub file_faces: Vec<Vec<u32>>,
+    /// For each triangle of `mesh`, the file face it came from (for error messages).
+    pub triangle_face: Vec<u32>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}:{line}: {message}")]
+    Syntax { path: PathBuf, line: usize, message: String },
+    #[error("{path}: face {face} (line {line}): {issue}")]
+    Face { path: PathBuf, face: usize, line: usize, issue: MeshIssue },
+    #[error("{path}: {issue}")]
+    Mesh { path: PathBuf, issue: MeshIssue },
+    #[error("{path}: unsupported mesh format (expected .obj)")]
+    Unsupported { path: PathBuf },
+}
+
+/// Reads a mesh, choosing the reader by extension.
+pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
+    match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+        Some("obj") => obj::load(path),
+        _ => Err(ImportError::Unsupported { path: path.to_path_buf() }),
+    }
+}
+
+/// Welds file vertices at exactly the same position into one particle (what a package splits
+/// for UV or normal seams) and triangulates polygons as fans. Returns the mesh and the maps.
+pub(crate) fn weld(
+    positions: &[[f64; 3]],
+    uvs: Option<Vec<[f64; 2]>>,
+    faces: Vec<Vec<u32>>,
+    groups: BTreeMap<String, Vec<u32>>,
+) -> ImportedMesh {
+    let mut sim_of: HashMap<[u64; 3], u32> = HashMap::with_capacity(positions.len());
+    let mut sim_positions = Vec::with_capacity(positions.len());
+    let mut sim_uvs: Vec<[f64; 2]> = Vec::new();
+    let mut file_to_sim = Vec::with_capacity(positions.len());
+    for (k, p) in positions.iter().enumerate() {
+        let key = p.map(|c| if c == 0.0 { 0 } else { c.to_bits() });
+        let id = *sim_of.entry(key).or_insert_with(|| {
+            sim_positions.push(weft_core::Vec3::new(p[0], p[1], p[2]));
+            if let Some(uv) = &uvs {
+                sim_uvs.push(uv[k]);
+            }
+            (sim_positions.len() - 1) as u32
+        });
+        file_to_sim.push(id);
+    }
+    let mut triangles = Vec::new();
+    let mut triangle_face = Vec::new();
+    for (f, face) in faces.iter().enumerate() {
+        for k in 1..face.len().saturating_sub(1) {
+            triangles.push([face[0], face[k], face[k + 1]].map(|i| file_to_sim.get(i as usize).copied().unwrap_or(u32::MAX)));
+            triangle_face.push(f as u32);
+        }
+    }
+    let groups = groups
+        .into_iter()
+        .map(|(name, vs)| {
+            let mut sim: Vec<u32> = vs.iter().map(|&v| file_to_sim[v as usize]).collect();
+            sim.sort_unstable();
+            sim.dedup();
+            (name, sim)
+        })
+        .collect();
+    let mesh = TriMesh { positions: sim_positions, triangles, uvs: uvs.map(|_| sim_uvs), groups };
+    ImportedMesh { mesh, file_to_sim, file_faces: faces, triangle_face }
+}
