@@ -1,1 +1,13 @@
+//! weft: a cloth simulator and vertex-cache baker. This facade ties the crates together:
+//! scene files (`scene`), built-in demos (`demo`), baking (`bake`) and the benchmark (`bench`).
+//! The solver lives in `weft-core`, the readers in `weft-importers`, the caches in `weft-exporters`.
 
+pub mod bake;
+pub mod bench;
+pub mod demo;
+pub mod scene;
+
+pub use weft_core as core;
+pub use weft_exporters as exporters;
+pub use weft_importers as importers;
+pub use weft_presets as presets;

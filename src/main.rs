@@ -1,1 +1,236 @@
-fn main(){}
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use weft::scene::{LoadedScene, Scene};
+use weft::{bake, bench, demo};
+use weft_core::Method;
+
+/// weft bakes cloth: meshes in, simulated vertex caches out.
+#[derive(Parser)]
+#[command(name = "weft", version, about, propagate_version = true)]
+struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a scene file or a built-in demo and write its caches.
+    Bake(BakeArgs),
+    /// Time the reference scene at several resolutions (simulation only).
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct SolverArgs {
+    /// Solver method: implicit.
+    #[arg(long)]
+    solver: Option<String>,
+    /// Substeps per frame.
+    #[arg(long)]
+    substeps: Option<usize>,
+}
+
+impl SolverArgs {
+    fn apply(&self, scene: &mut Scene) -> Result<()> {
+        if let Some(name) = &self.solver {
+            scene.solver.method = Method::parse(name).with_context(|| {
+                format!(
+                    "unknown solver `{name}` (known: {})",
+                    Method::ALL.map(|m| m.name()).join(", ")
+                )
+            })?;
+        }
+        if let Some(s) = self.substeps {
+            if s == 0 {
+                bail!("--substeps must be at least 1");
+            }
+            scene.solver.substeps = s;
+        }
+        Ok(())
+    }
+}
+
+#[derive(Args)]
+struct BakeArgs {
+    /// Scene file (TOML). Not needed with --demo.
+    #[arg(required_unless_present = "demo", conflicts_with = "demo")]
+    scene: Option<PathBuf>,
+    /// Built-in scene instead of a file: tablecloth.
+    #[arg(long)]
+    demo: Option<String>,
+    /// Subdivisions a side of the demo's cloth.
+    #[arg(long, default_value_t = 40, requires = "demo")]
+    subdivisions: usize,
+    /// Output folder.
+    #[arg(short, long, default_value = "out")]
+    output: PathBuf,
+    /// Write the demo as a scene file plus meshes into this folder, and do not bake.
+    #[arg(long, requires = "demo")]
+    write_scene: Option<PathBuf>,
+    /// Frames to simulate (overrides the scene).
+    #[arg(long)]
+    frames: Option<usize>,
+    #[command(flatten)]
+    solver: SolverArgs,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Scene to time: tablecloth.
+    #[arg(default_value = "tablecloth")]
+    scene: String,
+    /// Comma-separated subdivisions.
+    #[arg(long, value_delimiter = ',', default_value = "20,40,80")]
+    subdivisions: Vec<usize>,
+    /// One JSON object per line instead of a table.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    solver: SolverArgs,
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    if let Some(t) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t.max(1))
+            .build_global()
+            .context("cannot start the worker threads")?;
+    }
+    match cli.command {
+        Command::Bake(a) => bake_command(a),
+        Command::Bench(a) => bench_command(a),
+    }
+}
+
+fn bake_command(a: BakeArgs) -> Result<()> {
+    let mut loaded: LoadedScene = match (&a.scene, &a.demo) {
+        (Some(path), _) => Scene::load(path)?,
+        (None, Some(name)) => {
+            if let Some(dir) = &a.write_scene {
+                return write_scene(name, a.subdivisions, dir);
+            }
+            demo::load(name, a.subdivisions)?
+        }
+        (None, None) => unreachable!("clap requires a scene or --demo"),
+    };
+    a.solver.apply(&mut loaded.scene)?;
+    if let Some(f) = a.frames {
+        loaded.scene.frames = f;
+    }
+    // Solvers are built from the settings when the world is made, so overrides apply here.
+    let started = std::time::Instant::now();
+    let report = bake::bake(&loaded, &a.output, true)?;
+    eprintln!(
+        "baked {} frames of {} cloth(s) in {:.2} s into {}",
+        report.frames,
+        loaded.cloths.len(),
+        started.elapsed().as_secs_f64(),
+        a.output.display()
+    );
+    Ok(())
+}
+
+fn write_scene(name: &str, subdivisions: usize, dir: &PathBuf) -> Result<()> {
+    if name != "tablecloth" {
+        bail!("unknown demo `{name}` (known: {})", demo::NAMES.join(", "));
+    }
+    let (scene, mesh) = demo::tablecloth(subdivisions)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let rest: Vec<[f32; 3]> = mesh
+        .mesh
+        .positions
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect();
+    weft_exporters::obj::write(
+        &dir.join(&scene.cloths[0].mesh),
+        &rest,
+        &mesh.file_faces,
+        "weft demo tablecloth",
+    )?;
+    let text = toml::to_string_pretty(&scene).context("cannot write the scene as TOML")?;
+    let path = dir.join("tablecloth.toml");
+    weft_exporters::write_atomically(&path, |w| {
+        writeln!(w, "# The reference tablecloth scene, written by `weft bake --demo tablecloth --write-scene`.")?;
+        writeln!(w, "# Bake it with: weft bake {}", path.display())?;
+        w.write_all(text.as_bytes())
+    })?;
+    eprintln!(
+        "wrote {} and {}",
+        path.display(),
+        dir.join(&scene.cloths[0].mesh).display()
+    );
+    Ok(())
+}
+
+fn bench_command(a: BenchArgs) -> Result<()> {
+    if a.scene != "tablecloth" {
+        bail!("unknown benchmark scene `{}` (known: tablecloth)", a.scene);
+    }
+    let mut failed = false;
+    if !a.json {
+        println!(
+            "{:>4} {:>7} {:>9} {:>4} {:>8} {:>8} {:>9} {:>7} {:>8} {:>9} {:>8} {:>8}",
+            "N",
+            "verts",
+            "solver",
+            "sub",
+            "wall s",
+            "cpu s",
+            "ms/frame",
+            "drape%",
+            "lowest m",
+            "pen mm",
+            "strain%",
+            "speed"
+        );
+    }
+    for &n in &a.subdivisions {
+        let mut err = None;
+        let r = bench::tablecloth(n, |s| err = a.solver.apply(s).err())?;
+        if let Some(e) = err {
+            return Err(e);
+        }
+        failed |= r.unstable.is_some();
+        if a.json {
+            println!("{}", serde_json::to_string(&r)?);
+        } else {
+            println!(
+                "{:>4} {:>7} {:>9} {:>4} {:>8.3} {:>8.3} {:>9.2} {:>7.1} {:>8.3} {:>9.3} {:>8.2} {:>8.3}",
+                r.subdivisions,
+                r.vertices,
+                r.solver,
+                r.substeps,
+                r.wall_s,
+                r.cpu_s,
+                r.ms_per_frame,
+                r.drape_coefficient,
+                r.lowest_vertex_m,
+                r.max_penetration_m * 1000.0,
+                r.max_strain * 100.0,
+                r.final_max_speed
+            );
+            if let Some(u) = &r.unstable {
+                println!("     unstable: {u}");
+            }
+        }
+    }
+    if failed {
+        bail!("a bake went unstable");
+    }
+    Ok(())
+}

@@ -5,6 +5,8 @@
 use parry3d::bounding_volume::Aabb;
 use parry3d::math::{Pose, Vector};
 use parry3d::query::Ray;
+use std::sync::Arc;
+
 use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, HalfSpace, Shape};
 
 use crate::Vec3;
@@ -13,13 +15,26 @@ use crate::Vec3;
 #[derive(Clone, Debug, PartialEq)]
 pub enum ColliderShape {
     /// Everything below the plane through the origin with this (unit) outward normal.
-    Plane { normal: Vec3 },
-    Box { half_extents: Vec3 },
-    Sphere { radius: f64 },
-    Cylinder { radius: f64, half_height: f64 },
-    Capsule { radius: f64, half_height: f64 },
+    Plane {
+        normal: Vec3,
+    },
+    Box {
+        half_extents: Vec3,
+    },
+    Sphere {
+        radius: f64,
+    },
+    Cylinder {
+        radius: f64,
+        half_height: f64,
+    },
+    Capsule {
+        radius: f64,
+        half_height: f64,
+    },
 }
 
+#[derive(Clone)]
 /// A static collider: a shape placed at `translation` with rotation `rotation` (axis × angle, rad).
 pub struct Collider {
     pub name: String,
@@ -28,7 +43,7 @@ pub struct Collider {
     pub friction: Option<f64>,
     /// Extra distance kept off this surface, added to the cloth's own thickness, m.
     pub thickness: f64,
-    parry: Box<dyn Shape>,
+    parry: Arc<dyn Shape>,
     pose: Pose,
     aabb: Aabb,
 }
@@ -42,17 +57,38 @@ fn from_parry(v: Vector) -> Vec3 {
 }
 
 impl Collider {
-    pub fn new(name: impl Into<String>, shape: ColliderShape, translation: Vec3, rotation: Vec3) -> Self {
-        let parry: Box<dyn Shape> = match &shape {
-            ColliderShape::Plane { normal } => Box::new(HalfSpace::new(to_parry(&normal.normalize()))),
-            ColliderShape::Box { half_extents } => Box::new(Cuboid::new(to_parry(half_extents))),
-            ColliderShape::Sphere { radius } => Box::new(Ball::new(*radius as f32)),
-            ColliderShape::Cylinder { radius, half_height } => Box::new(Cylinder::new(*half_height as f32, *radius as f32)),
-            ColliderShape::Capsule { radius, half_height } => Box::new(Capsule::new_y(*half_height as f32, *radius as f32)),
+    pub fn new(
+        name: impl Into<String>,
+        shape: ColliderShape,
+        translation: Vec3,
+        rotation: Vec3,
+    ) -> Self {
+        let parry: Arc<dyn Shape> = match &shape {
+            ColliderShape::Plane { normal } => {
+                Arc::new(HalfSpace::new(to_parry(&normal.normalize())))
+            }
+            ColliderShape::Box { half_extents } => Arc::new(Cuboid::new(to_parry(half_extents))),
+            ColliderShape::Sphere { radius } => Arc::new(Ball::new(*radius as f32)),
+            ColliderShape::Cylinder {
+                radius,
+                half_height,
+            } => Arc::new(Cylinder::new(*half_height as f32, *radius as f32)),
+            ColliderShape::Capsule {
+                radius,
+                half_height,
+            } => Arc::new(Capsule::new_y(*half_height as f32, *radius as f32)),
         };
         let pose = Pose::new(to_parry(&translation), to_parry(&rotation));
         let aabb = parry.compute_aabb(&pose);
-        Collider { name: name.into(), shape, friction: None, thickness: 0.0, parry, pose, aabb }
+        Collider {
+            name: name.into(),
+            shape,
+            friction: None,
+            thickness: 0.0,
+            parry,
+            pose,
+            aabb,
+        }
     }
 
     pub fn with_friction(mut self, friction: f64) -> Self {
@@ -66,7 +102,12 @@ impl Collider {
         let m = margin as f32;
         let (lo, hi) = (self.aabb.mins, self.aabb.maxs);
         let (x, y, z) = (p.x as f32, p.y as f32, p.z as f32);
-        x >= lo.x - m && x <= hi.x + m && y >= lo.y - m && y <= hi.y + m && z >= lo.z - m && z <= hi.z + m
+        x >= lo.x - m
+            && x <= hi.x + m
+            && y >= lo.y - m
+            && y <= hi.y + m
+            && z >= lo.z - m
+            && z <= hi.z + m
     }
 
     /// Signed distance from the surface (negative inside) and the outward normal there.
@@ -97,8 +138,13 @@ impl Collider {
     /// Where the straight path `from → to` first enters the shape, with the outward normal there.
     pub fn first_hit(&self, from: &Vec3, to: &Vec3) -> Option<(Vec3, Vec3)> {
         let ray = Ray::new(to_parry(from), to_parry(&(to - from)));
-        let hit = self.parry.cast_ray_and_get_normal(&self.pose, &ray, 1.0, true)?;
-        Some((from + (to - from) * hit.time_of_impact as f64, from_parry(hit.normal)))
+        let hit = self
+            .parry
+            .cast_ray_and_get_normal(&self.pose, &ray, 1.0, true)?;
+        Some((
+            from + (to - from) * hit.time_of_impact as f64,
+            from_parry(hit.normal),
+        ))
     }
 }
 
@@ -122,7 +168,12 @@ pub fn resolve_contacts(
     for c in colliders {
         let gap = cloth_thickness + c.thickness;
         let mu = c.friction.unwrap_or(cloth_friction);
-        for (((x, v), &pin), x0) in positions.iter_mut().zip(velocities.iter_mut()).zip(pinned).zip(previous) {
+        for (((x, v), &pin), x0) in positions
+            .iter_mut()
+            .zip(velocities.iter_mut())
+            .zip(pinned)
+            .zip(previous)
+        {
             if pin || !c.may_touch(x, gap) {
                 continue;
             }
@@ -145,7 +196,11 @@ pub fn resolve_contacts(
                 let dvn = -vn;
                 let mut vt = *v - n * vn;
                 let st = vt.norm();
-                vt = if st <= mu * dvn { Vec3::zeros() } else { vt * (1.0 - mu * dvn / st) };
+                vt = if st <= mu * dvn {
+                    Vec3::zeros()
+                } else {
+                    vt * (1.0 - mu * dvn / st)
+                };
                 *v = vt;
             }
         }
@@ -159,11 +214,22 @@ mod tests {
 
     #[test]
     fn cylinder_distance_and_normal() {
-        let c = Collider::new("top", ColliderShape::Cylinder { radius: 0.9, half_height: 0.05 }, Vec3::new(0.0, 0.85, 0.0), Vec3::zeros());
+        let c = Collider::new(
+            "top",
+            ColliderShape::Cylinder {
+                radius: 0.9,
+                half_height: 0.05,
+            },
+            Vec3::new(0.0, 0.85, 0.0),
+            Vec3::zeros(),
+        );
         let (d, n) = c.signed_distance(&Vec3::new(0.1, 1.0, 0.2));
         assert!((d - 0.1).abs() < 1e-6 && (n - Vec3::y()).norm() < 1e-6);
         let (d, n) = c.signed_distance(&Vec3::new(0.0, 0.88, 0.0));
-        assert!((d + 0.02).abs() < 1e-6 && (n - Vec3::y()).norm() < 1e-6, "{d} {n:?}");
+        assert!(
+            (d + 0.02).abs() < 1e-6 && (n - Vec3::y()).norm() < 1e-6,
+            "{d} {n:?}"
+        );
         let (d, n) = c.signed_distance(&Vec3::new(1.0, 0.85, 0.0));
         assert!((d - 0.1).abs() < 1e-6 && (n - Vec3::x()).norm() < 1e-6);
         assert!(!c.may_touch(&Vec3::new(0.0, 1.0, 0.0), 0.01));
@@ -171,7 +237,14 @@ mod tests {
 
     #[test]
     fn a_fast_particle_comes_back_on_the_side_it_came_from() {
-        let plate = Collider::new("plate", ColliderShape::Box { half_extents: Vec3::new(1.0, 0.0025, 1.0) }, Vec3::zeros(), Vec3::zeros());
+        let plate = Collider::new(
+            "plate",
+            ColliderShape::Box {
+                half_extents: Vec3::new(1.0, 0.0025, 1.0),
+            },
+            Vec3::zeros(),
+            Vec3::zeros(),
+        );
         let previous = [Vec3::new(0.0, 0.05, 0.0)];
         let mut x = vec![Vec3::new(0.0, -0.0024, 0.0)];
         let mut v = vec![Vec3::new(0.0, -20.0, 0.0)];
@@ -182,10 +255,26 @@ mod tests {
 
     #[test]
     fn contact_stops_and_holds_with_friction() {
-        let floor = Collider::new("floor", ColliderShape::Plane { normal: Vec3::y() }, Vec3::zeros(), Vec3::zeros());
+        let floor = Collider::new(
+            "floor",
+            ColliderShape::Plane { normal: Vec3::y() },
+            Vec3::zeros(),
+            Vec3::zeros(),
+        );
         let mut x = vec![Vec3::new(0.0, -0.01, 0.0)];
         let mut v = vec![Vec3::new(0.1, -1.0, 0.0)];
-        assert_eq!(resolve_contacts(&[floor], &[Vec3::new(0.0, 0.0, 0.0)], &mut x, &mut v, &[false], 0.002, 0.5), 1);
+        assert_eq!(
+            resolve_contacts(
+                &[floor],
+                &[Vec3::new(0.0, 0.0, 0.0)],
+                &mut x,
+                &mut v,
+                &[false],
+                0.002,
+                0.5
+            ),
+            1
+        );
         assert!((x[0].y - 0.002).abs() < 1e-6);
         assert_eq!(v[0], Vec3::zeros());
     }

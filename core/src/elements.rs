@@ -93,7 +93,13 @@ mod tests {
             .rest_positions
             .iter()
             .enumerate()
-            .map(|(i, p)| p + Vec3::new(0.01 * (i as f64 * 1.3).sin(), 0.05 * (i as f64 * 0.7).cos(), 0.02 * (i as f64).sin()))
+            .map(|(i, p)| {
+                p + Vec3::new(
+                    0.01 * (i as f64 * 1.3).sin(),
+                    0.05 * (i as f64 * 0.7).cos(),
+                    0.02 * (i as f64).sin(),
+                )
+            })
             .collect();
         let mut f = vec![Vec3::zeros(); x.len()];
         for i in 0..m.stretch.len() {
@@ -120,7 +126,11 @@ mod tests {
                 a[i][k] += h;
                 b[i][k] -= h;
                 let fd = -(energy(&m, &a) - energy(&m, &b)) / (2.0 * h);
-                assert!((fd - f[i][k]).abs() < 1e-5 * (1.0 + fd.abs()), "vertex {i}, axis {k}: {fd} vs {}", f[i][k]);
+                assert!(
+                    (fd - f[i][k]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "vertex {i}, axis {k}: {fd} vs {}",
+                    f[i][k]
+                );
             }
         }
     }

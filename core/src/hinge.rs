@@ -60,14 +60,23 @@ mod tests {
                 a[i][k] += h;
                 b[i][k] -= h;
                 let fd = (angle(&a) - angle(&b)) / (2.0 * h);
-                assert!((fd - g[i][k]).abs() < 1e-6, "vertex {i} axis {k}: fd {fd} vs {}", g[i][k]);
+                assert!(
+                    (fd - g[i][k]).abs() < 1e-6,
+                    "vertex {i} axis {k}: fd {fd} vs {}",
+                    g[i][k]
+                );
             }
         }
     }
 
     #[test]
     fn flat_is_zero_and_folds_have_sign() {
-        let flat = [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.5, 0.0, -1.0), Vec3::new(0.5, 0.0, 1.0)];
+        let flat = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.5, 0.0, -1.0),
+            Vec3::new(0.5, 0.0, 1.0),
+        ];
         assert!(angle(&flat).abs() < 1e-15);
         let mut up = flat;
         up[2].y = 1.0;

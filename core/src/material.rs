@@ -51,7 +51,11 @@ impl Material {
         ];
         for (name, value, unit, ok) in checks {
             if !value.is_finite() || !ok {
-                let need = if matches!(name, "density" | "stretch" | "thickness") { "> 0" } else { ">= 0" };
+                let need = if matches!(name, "density" | "stretch" | "thickness") {
+                    "> 0"
+                } else {
+                    ">= 0"
+                };
                 return Err(format!("material `{name}` = {value} {unit} is out of range (must be finite and {need})"));
             }
         }

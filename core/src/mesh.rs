@@ -23,24 +23,36 @@ pub enum MeshIssue {
     #[error("the mesh has no triangles")]
     Empty,
     #[error("vertex {vertex} has a non-finite coordinate ({x}, {y}, {z})")]
-    NonFinite { vertex: usize, x: f64, y: f64, z: f64 },
+    NonFinite {
+        vertex: usize,
+        x: f64,
+        y: f64,
+        z: f64,
+    },
     #[error("triangle {triangle} refers to vertex {index}, but there are only {count} vertices")]
-    IndexOutOfRange { triangle: usize, index: u32, count: usize },
+    IndexOutOfRange {
+        triangle: usize,
+        index: u32,
+        count: usize,
+    },
     #[error("triangle {triangle} is degenerate (area {area:.3e} m²)")]
     Degenerate { triangle: usize, area: f64 },
     #[error(
         "the edge between vertices {a} and {b} is shared by more than two triangles ({triangles:?}); cloth must be a manifold surface"
     )]
-    NonManifoldEdge { a: u32, b: u32, triangles: Vec<usize> },
+    NonManifoldEdge {
+        a: u32,
+        b: u32,
+        triangles: Vec<usize>,
+    },
 }
 
 impl MeshIssue {
     /// The triangle the issue is about, if it is about one (importers map it to the file's face).
     pub fn triangle(&self) -> Option<usize> {
         match self {
-            MeshIssue::IndexOutOfRange { triangle, .. } | MeshIssue::Degenerate { triangle, .. } => {
-                Some(*triangle)
-            }
+            MeshIssue::IndexOutOfRange { triangle, .. }
+            | MeshIssue::Degenerate { triangle, .. } => Some(*triangle),
             MeshIssue::NonManifoldEdge { triangles, .. } => triangles.last().copied(),
             _ => None,
         }
@@ -63,7 +75,9 @@ impl TriMesh {
     }
 
     pub fn area(&self) -> f64 {
-        (0..self.triangles.len()).map(|t| self.triangle_area(t)).sum()
+        (0..self.triangles.len())
+            .map(|t| self.triangle_area(t))
+            .sum()
     }
 
     /// Checks everything the cloth model relies on, so that building the model cannot panic.
@@ -73,19 +87,36 @@ impl TriMesh {
         }
         for (vertex, p) in self.positions.iter().enumerate() {
             if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
-                return Err(MeshIssue::NonFinite { vertex, x: p.x, y: p.y, z: p.z });
+                return Err(MeshIssue::NonFinite {
+                    vertex,
+                    x: p.x,
+                    y: p.y,
+                    z: p.z,
+                });
             }
         }
         let count = self.positions.len();
         // Degenerate means area tiny against the triangle's own longest edge squared.
         for (triangle, tri) in self.triangles.iter().enumerate() {
             if let Some(&index) = tri.iter().find(|&&i| i as usize >= count) {
-                return Err(MeshIssue::IndexOutOfRange { triangle, index, count });
+                return Err(MeshIssue::IndexOutOfRange {
+                    triangle,
+                    index,
+                    count,
+                });
             }
             let [a, b, c] = tri.map(|i| self.positions[i as usize]);
             let area = 0.5 * (b - a).cross(&(c - a)).norm();
-            let longest = (b - a).norm_squared().max((c - b).norm_squared()).max((a - c).norm_squared());
-            if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || area <= 1e-9 * longest || area == 0.0 {
+            let longest = (b - a)
+                .norm_squared()
+                .max((c - b).norm_squared())
+                .max((a - c).norm_squared());
+            if tri[0] == tri[1]
+                || tri[1] == tri[2]
+                || tri[0] == tri[2]
+                || area <= 1e-9 * longest
+                || area == 0.0
+            {
                 return Err(MeshIssue::Degenerate { triangle, area });
             }
         }
@@ -94,7 +125,8 @@ impl TriMesh {
 
     /// The unique edges, in order of first appearance; fails on an edge with three or more triangles.
     pub fn edges(&self) -> Result<Vec<Edge>, MeshIssue> {
-        let mut index: HashMap<(u32, u32), usize> = HashMap::with_capacity(self.triangles.len() * 2);
+        let mut index: HashMap<(u32, u32), usize> =
+            HashMap::with_capacity(self.triangles.len() * 2);
         let mut edges: Vec<Edge> = Vec::with_capacity(self.triangles.len() * 3 / 2 + 8);
         let mut extra: HashMap<usize, Vec<usize>> = HashMap::new();
         for (t, tri) in self.triangles.iter().enumerate() {
@@ -104,7 +136,11 @@ impl TriMesh {
                 match index.get(&key) {
                     None => {
                         index.insert(key, edges.len());
-                        edges.push(Edge { v: [a, b], faces: [(t as u32, o), (u32::MAX, u32::MAX)], face_count: 1 });
+                        edges.push(Edge {
+                            v: [a, b],
+                            faces: [(t as u32, o), (u32::MAX, u32::MAX)],
+                            face_count: 1,
+                        });
                     }
                     Some(&e) => {
                         let edge = &mut edges[e];
@@ -114,9 +150,14 @@ impl TriMesh {
                         } else {
                             let list = extra.entry(e).or_default();
                             list.push(t);
-                            let mut triangles = vec![edge.faces[0].0 as usize, edge.faces[1].0 as usize];
+                            let mut triangles =
+                                vec![edge.faces[0].0 as usize, edge.faces[1].0 as usize];
                             triangles.extend(list.iter().copied());
-                            return Err(MeshIssue::NonManifoldEdge { a: key.0, b: key.1, triangles });
+                            return Err(MeshIssue::NonManifoldEdge {
+                                a: key.0,
+                                b: key.1,
+                                triangles,
+                            });
                         }
                     }
                 }
@@ -148,7 +189,11 @@ pub fn grid(size: f64, n: usize, y: f64) -> TriMesh {
     let mut uvs = Vec::with_capacity((n + 1) * (n + 1));
     for j in 0..=n {
         for i in 0..=n {
-            positions.push(Vec3::new(-half + i as f64 * step, y, -half + j as f64 * step));
+            positions.push(Vec3::new(
+                -half + i as f64 * step,
+                y,
+                -half + j as f64 * step,
+            ));
             uvs.push([i as f64 / n as f64, j as f64 / n as f64]);
         }
     }
@@ -162,9 +207,17 @@ pub fn grid(size: f64, n: usize, y: f64) -> TriMesh {
         }
     }
     let mut groups = BTreeMap::new();
-    groups.insert("corners".to_string(), vec![id(0, 0), id(n, 0), id(0, n), id(n, n)]);
+    groups.insert(
+        "corners".to_string(),
+        vec![id(0, 0), id(n, 0), id(0, n), id(n, n)],
+    );
     groups.insert("edge_x0".to_string(), (0..=n).map(|j| id(0, j)).collect());
-    TriMesh { positions, triangles, uvs: Some(uvs), groups }
+    TriMesh {
+        positions,
+        triangles,
+        uvs: Some(uvs),
+        groups,
+    }
 }
 
 #[cfg(test)]
@@ -191,17 +244,33 @@ mod tests {
     fn issues_are_named() {
         let mut m = grid(1.0, 1, 0.0);
         m.triangles.push([0, 1, 9]);
-        assert!(matches!(m.check(), Err(MeshIssue::IndexOutOfRange { triangle: 2, index: 9, .. })));
+        assert!(matches!(
+            m.check(),
+            Err(MeshIssue::IndexOutOfRange {
+                triangle: 2,
+                index: 9,
+                ..
+            })
+        ));
         let mut m = grid(1.0, 1, 0.0);
         m.triangles.push([0, 0, 1]);
-        assert!(matches!(m.check(), Err(MeshIssue::Degenerate { triangle: 2, .. })));
+        assert!(matches!(
+            m.check(),
+            Err(MeshIssue::Degenerate { triangle: 2, .. })
+        ));
         let mut m = grid(1.0, 1, 0.0);
         m.positions.push(Vec3::new(0.0, 5.0, 0.0));
         m.triangles.push([0, 3, 4]);
         // Edge 0-3 is the diagonal shared by both grid triangles; a third makes it non-manifold.
-        assert!(matches!(m.check(), Err(MeshIssue::NonManifoldEdge { a: 0, b: 3, .. })));
+        assert!(matches!(
+            m.check(),
+            Err(MeshIssue::NonManifoldEdge { a: 0, b: 3, .. })
+        ));
         let mut m = grid(1.0, 1, 0.0);
         m.positions[1].x = f64::NAN;
-        assert!(matches!(m.check(), Err(MeshIssue::NonFinite { vertex: 1, .. })));
+        assert!(matches!(
+            m.check(),
+            Err(MeshIssue::NonFinite { vertex: 1, .. })
+        ));
     }
 }

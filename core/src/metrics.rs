@@ -24,7 +24,12 @@ pub fn max_edge_strain(model: &ClothModel, x: &[Vec3]) -> (f64, usize) {
 /// their projections, rasterised on square cells of side `cell` (m) at cell centres. The error is
 /// about the shadow's perimeter × cell / 2 at most.
 pub fn shadow_area(triangles: &[[u32; 3]], x: &[Vec3], cell: f64) -> f64 {
-    let (mut x0, mut z0, mut x1, mut z1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut z0, mut x1, mut z1) = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
     for p in x {
         x0 = x0.min(p.x);
         x1 = x1.max(p.x);
@@ -34,7 +39,10 @@ pub fn shadow_area(triangles: &[[u32; 3]], x: &[Vec3], cell: f64) -> f64 {
     if !(x0.is_finite() && z0.is_finite() && x1.is_finite() && z1.is_finite()) {
         return f64::NAN;
     }
-    let (w, h) = (((x1 - x0) / cell).ceil() as usize + 1, ((z1 - z0) / cell).ceil() as usize + 1);
+    let (w, h) = (
+        ((x1 - x0) / cell).ceil() as usize + 1,
+        ((z1 - z0) / cell).ceil() as usize + 1,
+    );
     let mut covered = vec![false; w * h];
     for tri in triangles {
         let [a, b, c] = tri.map(|i| {
@@ -46,9 +54,17 @@ pub fn shadow_area(triangles: &[[u32; 3]], x: &[Vec3], cell: f64) -> f64 {
             continue; // seen edge-on: it casts no area of its own
         }
         let s = area2.signum();
-        let edge = |p: [f64; 2], q: [f64; 2], u: f64, v: f64| s * ((q[0] - p[0]) * (v - p[1]) - (u - p[0]) * (q[1] - p[1]));
-        let (lo_i, hi_i) = (a[0].min(b[0]).min(c[0]).floor().max(0.0) as usize, a[0].max(b[0]).max(c[0]).ceil() as usize);
-        let (lo_j, hi_j) = (a[1].min(b[1]).min(c[1]).floor().max(0.0) as usize, a[1].max(b[1]).max(c[1]).ceil() as usize);
+        let edge = |p: [f64; 2], q: [f64; 2], u: f64, v: f64| {
+            s * ((q[0] - p[0]) * (v - p[1]) - (u - p[0]) * (q[1] - p[1]))
+        };
+        let (lo_i, hi_i) = (
+            a[0].min(b[0]).min(c[0]).floor().max(0.0) as usize,
+            a[0].max(b[0]).max(c[0]).ceil() as usize,
+        );
+        let (lo_j, hi_j) = (
+            a[1].min(b[1]).min(c[1]).floor().max(0.0) as usize,
+            a[1].max(b[1]).max(c[1]).ceil() as usize,
+        );
         for j in lo_j..=hi_j.min(h - 1) {
             for i in lo_i..=hi_i.min(w - 1) {
                 let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
@@ -91,7 +107,17 @@ mod tests {
         let a = shadow_area(&m.triangles, &m.positions, 0.005);
         assert!((a - 4.0).abs() < 0.03, "{a}");
         // Fold the half x > 0 over onto the other: the shadow halves.
-        let folded: Vec<Vec3> = m.positions.iter().map(|p| if p.x > 0.0 { Vec3::new(-p.x, p.y + 0.01, p.z) } else { *p }).collect();
+        let folded: Vec<Vec3> = m
+            .positions
+            .iter()
+            .map(|p| {
+                if p.x > 0.0 {
+                    Vec3::new(-p.x, p.y + 0.01, p.z)
+                } else {
+                    *p
+                }
+            })
+            .collect();
         let b = shadow_area(&m.triangles, &folded, 0.005);
         assert!((b - 2.0).abs() < 0.03, "{b}");
         assert!((drape_coefficient(4.0, 0.5, 4.0) - 100.0).abs() < 1e-12);

@@ -103,12 +103,19 @@ impl ClothModel {
     ///   (exact on equilateral meshes, direction-averaged on others);
     /// - shear element per triangle: `k = G A`;
     /// - bend spring across a straight line of two edges of length `h`: `k = B / h²` (a convention).
-    pub fn new(mesh: &TriMesh, material: &Material, pins: &[u32], bending_model: BendingModel) -> Result<Self, ModelError> {
+    pub fn new(
+        mesh: &TriMesh,
+        material: &Material,
+        pins: &[u32],
+        bending_model: BendingModel,
+    ) -> Result<Self, ModelError> {
         mesh.check()?;
         material.validate().map_err(ModelError::Material)?;
         let n = mesh.positions.len();
         let x = &mesh.positions;
-        let area: Vec<f64> = (0..mesh.triangles.len()).map(|t| mesh.triangle_area(t)).collect();
+        let area: Vec<f64> = (0..mesh.triangles.len())
+            .map(|t| mesh.triangle_area(t))
+            .collect();
 
         let mut lumped_mass = vec![0.0; n];
         for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -123,15 +130,21 @@ impl ClothModel {
         for e in &edges {
             let [a, b] = e.v;
             let l = (x[b as usize] - x[a as usize]).norm();
-            let areas: f64 = e.faces[..e.face_count as usize].iter().map(|f| area[f.0 as usize]).sum();
+            let areas: f64 = e.faces[..e.face_count as usize]
+                .iter()
+                .map(|f| area[f.0 as usize])
+                .sum();
             stretch.push(a, b, l, (8.0 / 9.0) * material.stretch * areas / (l * l));
-            if e.face_count == 2 && bending_model == BendingModel::Hinges && material.bending > 0.0 {
+            if e.face_count == 2 && bending_model == BendingModel::Hinges && material.bending > 0.0
+            {
                 // Wing 1 lies in the triangle that runs a→b, wing 2 in the one that runs b→a.
                 let v = [a, b, e.faces[0].1, e.faces[1].1];
                 let p = v.map(|i| x[i as usize]);
                 hinges.v.push(v);
                 hinges.rest_angle.push(hinge::angle(&p));
-                hinges.stiffness.push(2.0 * material.bending * l * l / areas);
+                hinges
+                    .stiffness
+                    .push(2.0 * material.bending * l * l / areas);
             }
         }
 
@@ -142,15 +155,25 @@ impl ClothModel {
                 neighbours[e.v[0] as usize].push(e.v[1]);
                 neighbours[e.v[1] as usize].push(e.v[0]);
             }
-            let mut seen: HashSet<(u32, u32)> = edges.iter().map(|e| (e.v[0].min(e.v[1]), e.v[0].max(e.v[1]))).collect();
+            let mut seen: HashSet<(u32, u32)> = edges
+                .iter()
+                .map(|e| (e.v[0].min(e.v[1]), e.v[0].max(e.v[1])))
+                .collect();
             for (j, nb) in neighbours.iter().enumerate() {
                 for (s, &i) in nb.iter().enumerate() {
                     for &k in &nb[s + 1..] {
                         let (di, dk) = (x[i as usize] - x[j], x[k as usize] - x[j]);
                         // Straight through j: the two edges continue one mesh line.
-                        if di.normalize().dot(&dk.normalize()) < -0.985 && seen.insert((i.min(k), i.max(k))) {
+                        if di.normalize().dot(&dk.normalize()) < -0.985
+                            && seen.insert((i.min(k), i.max(k)))
+                        {
                             let h = 0.5 * (di.norm() + dk.norm());
-                            bend_springs.push(i, k, (x[k as usize] - x[i as usize]).norm(), material.bending / (h * h));
+                            bend_springs.push(
+                                i,
+                                k,
+                                (x[k as usize] - x[i as usize]).norm(),
+                                material.bending / (h * h),
+                            );
                         }
                     }
                 }
@@ -170,7 +193,9 @@ impl ClothModel {
 
         let mut pinned = vec![false; n];
         for &p in pins {
-            *pinned.get_mut(p as usize).ok_or(ModelError::PinOutOfRange { index: p, count: n })? = true;
+            *pinned
+                .get_mut(p as usize)
+                .ok_or(ModelError::PinOutOfRange { index: p, count: n })? = true;
         }
 
         Ok(ClothModel {
@@ -254,9 +279,13 @@ mod tests {
         assert_eq!(m.shear.v.len(), 2 * n * n);
         assert!((m.total_mass() - 0.15 * 2.4 * 2.4).abs() < 1e-12);
         assert!(m.hinges.rest_angle.iter().all(|a| a.abs() < 1e-12));
-        let springs = ClothModel::new(&mesh, &Material::cotton(), &[], BendingModel::BendSprings).unwrap();
+        let springs =
+            ClothModel::new(&mesh, &Material::cotton(), &[], BendingModel::BendSprings).unwrap();
         // Along x and z: (n−1)(n+1) each way; along the diagonals: (n−1)².
-        assert_eq!(springs.bend_springs.len(), 2 * (n - 1) * (n + 1) + (n - 1) * (n - 1));
+        assert_eq!(
+            springs.bend_springs.len(),
+            2 * (n - 1) * (n + 1) + (n - 1) * (n - 1)
+        );
         assert!(springs.hinges.v.is_empty());
     }
 
@@ -278,9 +307,15 @@ mod tests {
         let mesh = grid(1.0, 2, 0.0);
         assert_eq!(
             ClothModel::new(&mesh, &Material::cotton(), &[99], BendingModel::Hinges).unwrap_err(),
-            ModelError::PinOutOfRange { index: 99, count: 9 }
+            ModelError::PinOutOfRange {
+                index: 99,
+                count: 9
+            }
         );
-        let bad = Material { density: -1.0, ..Material::cotton() };
+        let bad = Material {
+            density: -1.0,
+            ..Material::cotton()
+        };
         assert!(ClothModel::new(&mesh, &bad, &[], BendingModel::Hinges).is_err());
     }
 }

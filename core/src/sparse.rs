@@ -34,13 +34,17 @@ impl BlockPattern {
                 }
             }
         }
-        let mut p = BlockPattern { row_start: Vec::with_capacity(n + 1), ..Default::default() };
+        let mut p = BlockPattern {
+            row_start: Vec::with_capacity(n + 1),
+            ..Default::default()
+        };
         p.row_start.push(0);
         for (i, row) in rows.iter_mut().enumerate() {
             row.sort_unstable();
             row.dedup();
             let start = p.cols.len();
-            p.diagonal.push((start + row.binary_search(&(i as u32)).unwrap()) as u32);
+            p.diagonal
+                .push((start + row.binary_search(&(i as u32)).unwrap()) as u32);
             p.cols.extend_from_slice(row);
             p.row_start.push(p.cols.len() as u32);
         }
@@ -49,8 +53,14 @@ impl BlockPattern {
 
     /// The slot of block (row, col); the pair must be in the pattern.
     pub fn slot(&self, row: u32, col: u32) -> u32 {
-        let (s, e) = (self.row_start[row as usize] as usize, self.row_start[row as usize + 1] as usize);
-        s as u32 + self.cols[s..e].binary_search(&col).expect("pair outside the block pattern") as u32
+        let (s, e) = (
+            self.row_start[row as usize] as usize,
+            self.row_start[row as usize + 1] as usize,
+        );
+        s as u32
+            + self.cols[s..e]
+                .binary_search(&col)
+                .expect("pair outside the block pattern") as u32
     }
 
     /// Slots of all `(a, b)` pairs of an element, row-major.
@@ -72,18 +82,20 @@ impl BlockPattern {
 
 /// y = A x.
 pub fn multiply(p: &BlockPattern, values: &[Block], x: &[Vec3], y: &mut [Vec3]) {
-    y.par_chunks_mut(ROWS_PER_TASK).enumerate().for_each(|(chunk, ys)| {
-        let first = chunk * ROWS_PER_TASK;
-        for (k, yi) in ys.iter_mut().enumerate() {
-            let i = first + k;
-            let (s, e) = (p.row_start[i] as usize, p.row_start[i + 1] as usize);
-            let mut acc = Vec3::zeros();
-            for slot in s..e {
-                acc += values[slot] * x[p.cols[slot] as usize];
+    y.par_chunks_mut(ROWS_PER_TASK)
+        .enumerate()
+        .for_each(|(chunk, ys)| {
+            let first = chunk * ROWS_PER_TASK;
+            for (k, yi) in ys.iter_mut().enumerate() {
+                let i = first + k;
+                let (s, e) = (p.row_start[i] as usize, p.row_start[i + 1] as usize);
+                let mut acc = Vec3::zeros();
+                for slot in s..e {
+                    acc += values[slot] * x[p.cols[slot] as usize];
+                }
+                *yi = acc;
             }
-            *yi = acc;
-        }
-    });
+        });
 }
 
 /// Σ a_i · b_i, summed in fixed chunks and then in order, so the result does not depend on the
@@ -110,7 +122,12 @@ mod tests {
             values[p.diagonal[i] as usize] = Block::identity() * (i + 1) as f64;
         }
         values[p.slot(0, 1) as usize] = Block::identity();
-        let x = vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0), Vec3::zeros(), Vec3::zeros()];
+        let x = vec![
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::zeros(),
+            Vec3::zeros(),
+        ];
         let mut y = vec![Vec3::zeros(); 4];
         multiply(&p, &values, &x, &mut y);
         assert_eq!(y[0], Vec3::new(1.0, 1.0, 0.0));

@@ -28,7 +28,11 @@ impl ClothState {
     }
 
     pub fn kinetic_energy(&self, model: &ClothModel) -> f64 {
-        self.velocities.iter().zip(&model.lumped_mass).map(|(v, m)| 0.5 * m * v.norm_squared()).sum()
+        self.velocities
+            .iter()
+            .zip(&model.lumped_mass)
+            .map(|(v, m)| 0.5 * m * v.norm_squared())
+            .sum()
     }
 
     pub fn max_speed(&self) -> f64 {

@@ -25,13 +25,18 @@ pub struct StabilityLimits {
 
 impl Default for StabilityLimits {
     fn default() -> Self {
-        StabilityLimits { max_strain: 1.0, max_speed: 200.0 }
+        StabilityLimits {
+            max_strain: 1.0,
+            max_speed: 200.0,
+        }
     }
 }
 
 /// A bake that went unstable: where, why, and what to change.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("the simulation went unstable at frame {frame} (cloth `{cloth}`): {cause}. Remedy: {remedy}")]
+#[error(
+    "the simulation went unstable at frame {frame} (cloth `{cloth}`): {cause}. Remedy: {remedy}"
+)]
 pub struct Unstable {
     pub frame: usize,
     pub cloth: String,
@@ -60,13 +65,26 @@ pub struct World {
 
 impl World {
     pub fn new(gravity: Vec3, colliders: Vec<Collider>, settings: SolverSettings) -> Self {
-        World { cloths: Vec::new(), colliders, gravity, air: Air::default(), settings, limits: StabilityLimits::default(), frame: 0 }
+        World {
+            cloths: Vec::new(),
+            colliders,
+            gravity,
+            air: Air::default(),
+            settings,
+            limits: StabilityLimits::default(),
+            frame: 0,
+        }
     }
 
     pub fn add_cloth(&mut self, name: impl Into<String>, model: ClothModel) {
         let state = ClothState::at_rest(&model);
         let solver = self.settings.build(&model);
-        self.cloths.push(Cloth { name: name.into(), model, state, solver });
+        self.cloths.push(Cloth {
+            name: name.into(),
+            model,
+            state,
+            solver,
+        });
     }
 
     /// Advances every cloth by one frame of `frame_time` seconds in `settings.substeps` substeps.
@@ -74,7 +92,11 @@ impl World {
     pub fn step_frame(&mut self, frame_time: f64) -> Result<FrameStats, Unstable> {
         let substeps = self.settings.substeps.max(1);
         let h = frame_time / substeps as f64;
-        let env = Environment { gravity: self.gravity, colliders: &self.colliders, air: self.air };
+        let env = Environment {
+            gravity: self.gravity,
+            colliders: &self.colliders,
+            air: self.air,
+        };
         let mut stats = FrameStats::default();
         self.frame += 1;
         for cloth in &mut self.cloths {
@@ -85,7 +107,12 @@ impl World {
             let speed = cloth.state.max_speed();
             stats.max_strain = stats.max_strain.max(strain);
             stats.max_speed = stats.max_speed.max(speed);
-            let finite = cloth.state.positions.iter().chain(&cloth.state.velocities).all(|v| v.iter().all(|c| c.is_finite()));
+            let finite = cloth
+                .state
+                .positions
+                .iter()
+                .chain(&cloth.state.velocities)
+                .all(|v| v.iter().all(|c| c.is_finite()));
             let cause = if !finite || strain.is_nan() {
                 Some("a position or velocity is no longer a finite number".to_string())
             } else if strain > self.limits.max_strain {
@@ -98,7 +125,10 @@ impl World {
                     self.limits.max_strain * 100.0
                 ))
             } else if speed > self.limits.max_speed {
-                Some(format!("a particle moves at {speed:.1} m/s (limit {:.1} m/s)", self.limits.max_speed))
+                Some(format!(
+                    "a particle moves at {speed:.1} m/s (limit {:.1} m/s)",
+                    self.limits.max_speed
+                ))
             } else {
                 None
             };
@@ -110,7 +140,12 @@ impl World {
                         self.settings.max_iterations
                     ),
                 };
-                return Err(Unstable { frame: self.frame, cloth: cloth.name.clone(), cause, remedy });
+                return Err(Unstable {
+                    frame: self.frame,
+                    cloth: cloth.name.clone(),
+                    cause,
+                    remedy,
+                });
             }
         }
         Ok(stats)

@@ -19,10 +19,16 @@ pub enum ExportError {
 
 impl ExportError {
     pub fn io(path: &Path, source: io::Error) -> Self {
-        ExportError::Io { path: path.to_path_buf(), source }
+        ExportError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     }
     pub fn format(path: &Path, message: impl Into<String>) -> Self {
-        ExportError::Format { path: path.to_path_buf(), message: message.into() }
+        ExportError::Format {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
     }
 }
 
@@ -35,7 +41,10 @@ pub fn temporary_path(path: &Path) -> PathBuf {
 
 /// Writes a whole file atomically: `fill` writes to a temporary file, which replaces `path` only
 /// once it is complete and flushed.
-pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> Result<(), ExportError> {
+pub fn write_atomically(
+    path: &Path,
+    fill: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
+) -> Result<(), ExportError> {
     let tmp = temporary_path(path);
     let result = (|| {
         let mut w = BufWriter::new(File::create(&tmp)?);
@@ -55,11 +64,19 @@ pub fn in_file_order(positions: &[[f32; 3]], file_to_sim: &[u32]) -> Vec<[f32; 3
     file_to_sim.iter().map(|&i| positions[i as usize]).collect()
 }
 
-pub(crate) fn write_f32s(w: &mut impl Write, values: &[[f32; 3]], big_endian: bool) -> io::Result<()> {
+pub(crate) fn write_f32s(
+    w: &mut impl Write,
+    values: &[[f32; 3]],
+    big_endian: bool,
+) -> io::Result<()> {
     let mut buf = Vec::with_capacity(values.len() * 12);
     for p in values {
         for c in p {
-            buf.extend_from_slice(&if big_endian { c.to_be_bytes() } else { c.to_le_bytes() });
+            buf.extend_from_slice(&if big_endian {
+                c.to_be_bytes()
+            } else {
+                c.to_le_bytes()
+            });
         }
     }
     w.write_all(&buf)

@@ -7,9 +7,20 @@ use std::path::Path;
 use crate::{write_atomically, ExportError};
 
 /// Writes `positions` (file order) and `faces` (0-based indices into them) as an OBJ.
-pub fn write(path: &Path, positions: &[[f32; 3]], faces: &[Vec<u32>], comment: &str) -> Result<(), ExportError> {
-    if let Some(bad) = positions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
-        return Err(ExportError::format(path, format!("refusing to write a non-finite position (vertex {bad})")));
+pub fn write(
+    path: &Path,
+    positions: &[[f32; 3]],
+    faces: &[Vec<u32>],
+    comment: &str,
+) -> Result<(), ExportError> {
+    if let Some(bad) = positions
+        .iter()
+        .position(|p| p.iter().any(|c| !c.is_finite()))
+    {
+        return Err(ExportError::format(
+            path,
+            format!("refusing to write a non-finite position (vertex {bad})"),
+        ));
     }
     write_atomically(path, |w| {
         writeln!(w, "# {comment}")?;

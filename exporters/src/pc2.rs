@@ -22,7 +22,12 @@ pub struct Pc2Writer {
 
 impl Pc2Writer {
     /// `start` is the first sample's frame number, `sample_rate` the frames between samples.
-    pub fn create(path: &Path, vertices: usize, start: f32, sample_rate: f32) -> Result<Self, ExportError> {
+    pub fn create(
+        path: &Path,
+        vertices: usize,
+        start: f32,
+        sample_rate: f32,
+    ) -> Result<Self, ExportError> {
         let tmp = temporary_path(path);
         let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(path, e))?);
         let mut header = Vec::with_capacity(HEADER);
@@ -32,14 +37,31 @@ impl Pc2Writer {
         header.extend_from_slice(&start.to_le_bytes());
         header.extend_from_slice(&sample_rate.to_le_bytes());
         header.extend_from_slice(&0i32.to_le_bytes());
-        file.write_all(&header).map_err(|e| ExportError::io(path, e))?;
-        Ok(Pc2Writer { path: path.to_path_buf(), tmp, file, vertices, samples: 0 })
+        file.write_all(&header)
+            .map_err(|e| ExportError::io(path, e))?;
+        Ok(Pc2Writer {
+            path: path.to_path_buf(),
+            tmp,
+            file,
+            vertices,
+            samples: 0,
+        })
     }
 
     pub fn write_frame(&mut self, positions: &[[f32; 3]]) -> Result<(), ExportError> {
-        assert_eq!(positions.len(), self.vertices, "frame has the wrong vertex count");
-        if let Some(bad) = positions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
-            return Err(ExportError::format(&self.path, format!("refusing to write a non-finite position (vertex {bad})")));
+        assert_eq!(
+            positions.len(),
+            self.vertices,
+            "frame has the wrong vertex count"
+        );
+        if let Some(bad) = positions
+            .iter()
+            .position(|p| p.iter().any(|c| !c.is_finite()))
+        {
+            return Err(ExportError::format(
+                &self.path,
+                format!("refusing to write a non-finite position (vertex {bad})"),
+            ));
         }
         write_f32s(&mut self.file, positions, false).map_err(|e| ExportError::io(&self.path, e))?;
         self.samples += 1;
@@ -48,7 +70,13 @@ impl Pc2Writer {
 
     /// Writes the sample count into the header and renames the file into place.
     pub fn finish(self) -> Result<(), ExportError> {
-        let Pc2Writer { path, tmp, file, samples, .. } = self;
+        let Pc2Writer {
+            path,
+            tmp,
+            file,
+            samples,
+            ..
+        } = self;
         let done = (|| {
             let mut f = file.into_inner().map_err(|e| e.into_error())?;
             f.seek(SeekFrom::Start(28))?;
@@ -74,15 +102,23 @@ pub struct Pc2 {
 
 pub fn read(path: &Path) -> Result<Pc2, ExportError> {
     let mut bytes = Vec::new();
-    File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(|e| ExportError::io(path, e))?;
+    File::open(path)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .map_err(|e| ExportError::io(path, e))?;
     if bytes.len() < HEADER || &bytes[..12] != MAGIC {
-        return Err(ExportError::format(path, "not a PC2 file (no POINTCACHE2 header)"));
+        return Err(ExportError::format(
+            path,
+            "not a PC2 file (no POINTCACHE2 header)",
+        ));
     }
     let int = |o: usize| i32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
     let float = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
     let (vertices, samples) = (int(16), int(28));
     if vertices < 0 || samples < 0 {
-        return Err(ExportError::format(path, format!("negative vertex ({vertices}) or sample ({samples}) count")));
+        return Err(ExportError::format(
+            path,
+            format!("negative vertex ({vertices}) or sample ({samples}) count"),
+        ));
     }
     let (vertices, samples) = (vertices as usize, samples as usize);
     let need = HEADER + vertices * samples * 12;
@@ -102,7 +138,12 @@ pub fn read(path: &Path) -> Result<Pc2, ExportError> {
                 .collect()
         })
         .collect();
-    Ok(Pc2 { vertices, start: float(20), sample_rate: float(24), frames })
+    Ok(Pc2 {
+        vertices,
+        start: float(20),
+        sample_rate: float(24),
+        frames,
+    })
 }
 
 #[cfg(test)]

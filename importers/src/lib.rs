@@ -23,11 +23,23 @@ pub struct ImportedMesh {
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}:{line}: {message}")]
-    Syntax { path: PathBuf, line: usize, message: String },
+    Syntax {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
     #[error("{path}: face {face} (line {line}): {issue}")]
-    Face { path: PathBuf, face: usize, line: usize, issue: MeshIssue },
+    Face {
+        path: PathBuf,
+        face: usize,
+        line: usize,
+        issue: MeshIssue,
+    },
     #[error("{path}: {issue}")]
     Mesh { path: PathBuf, issue: MeshIssue },
     #[error("{path}: unsupported mesh format (expected .obj)")]
@@ -36,9 +48,16 @@ pub enum ImportError {
 
 /// Reads a mesh, choosing the reader by extension.
 pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
-    match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
         Some("obj") => obj::load(path),
-        _ => Err(ImportError::Unsupported { path: path.to_path_buf() }),
+        _ => Err(ImportError::Unsupported {
+            path: path.to_path_buf(),
+        }),
     }
 }
 
@@ -69,7 +88,10 @@ pub(crate) fn weld(
     let mut triangle_face = Vec::new();
     for (f, face) in faces.iter().enumerate() {
         for k in 1..face.len().saturating_sub(1) {
-            triangles.push([face[0], face[k], face[k + 1]].map(|i| file_to_sim.get(i as usize).copied().unwrap_or(u32::MAX)));
+            triangles.push(
+                [face[0], face[k], face[k + 1]]
+                    .map(|i| file_to_sim.get(i as usize).copied().unwrap_or(u32::MAX)),
+            );
             triangle_face.push(f as u32);
         }
     }
@@ -82,6 +104,16 @@ pub(crate) fn weld(
             (name, sim)
         })
         .collect();
-    let mesh = TriMesh { positions: sim_positions, triangles, uvs: uvs.map(|_| sim_uvs), groups };
-    ImportedMesh { mesh, file_to_sim, file_faces: faces, triangle_face }
+    let mesh = TriMesh {
+        positions: sim_positions,
+        triangles,
+        uvs: uvs.map(|_| sim_uvs),
+        groups,
+    };
+    ImportedMesh {
+        mesh,
+        file_to_sim,
+        file_faces: faces,
+        triangle_face,
+    }
 }

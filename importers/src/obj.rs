@@ -11,12 +11,19 @@ use std::path::Path;
 use crate::{weld, ImportError, ImportedMesh};
 
 pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse(path, &text)
 }
 
 pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
-    let syntax = |line: usize, message: String| ImportError::Syntax { path: path.to_path_buf(), line, message };
+    let syntax = |line: usize, message: String| ImportError::Syntax {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
     let mut positions: Vec<[f64; 3]> = Vec::new();
     let mut texcoords: Vec<[f64; 2]> = Vec::new();
     let mut faces: Vec<Vec<u32>> = Vec::new();
@@ -33,12 +40,17 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
         let args: Vec<&str> = it.collect();
         let numbers = |count: usize| -> Result<Vec<f64>, ImportError> {
             if args.len() < count {
-                return Err(syntax(line, format!("`{tag}` needs {count} numbers, found {}", args.len())));
+                return Err(syntax(
+                    line,
+                    format!("`{tag}` needs {count} numbers, found {}", args.len()),
+                ));
             }
             args[..count]
                 .iter()
                 .map(|a| {
-                    let v: f64 = a.parse().map_err(|_| syntax(line, format!("`{a}` is not a number")))?;
+                    let v: f64 = a
+                        .parse()
+                        .map_err(|_| syntax(line, format!("`{a}` is not a number")))?;
                     if v.is_finite() {
                         Ok(v)
                     } else {
@@ -59,13 +71,18 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
             }
             "f" => {
                 if args.len() < 3 {
-                    return Err(syntax(line, format!("a face needs at least 3 vertices, found {}", args.len())));
+                    return Err(syntax(
+                        line,
+                        format!("a face needs at least 3 vertices, found {}", args.len()),
+                    ));
                 }
                 let mut face = Vec::with_capacity(args.len());
                 for a in &args {
                     let mut parts = a.split('/');
                     let resolve = |s: &str, count: usize, what: &str| -> Result<u32, ImportError> {
-                        let i: i64 = s.parse().map_err(|_| syntax(line, format!("`{a}` is not a {what} index")))?;
+                        let i: i64 = s
+                            .parse()
+                            .map_err(|_| syntax(line, format!("`{a}` is not a {what} index")))?;
                         let k = if i < 0 { count as i64 + i } else { i - 1 };
                         if i == 0 || k < 0 || k >= count as i64 {
                             return Err(syntax(line, format!("{what} index {i} is out of range (the file has {count} so far)")));
@@ -80,15 +97,23 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
                     face.push(v);
                 }
                 for g in &current {
-                    groups.entry(g.clone()).or_default().extend_from_slice(&face);
+                    groups
+                        .entry(g.clone())
+                        .or_default()
+                        .extend_from_slice(&face);
                 }
                 faces.push(face);
                 face_line.push(line);
             }
             "g" | "o" => {
-                current = args.iter().map(|s| s.to_string()).filter(|s| s != "default").collect();
+                current = args
+                    .iter()
+                    .map(|s| s.to_string())
+                    .filter(|s| s != "default")
+                    .collect();
             }
-            "vn" | "vp" | "usemtl" | "mtllib" | "s" | "l" | "p" | "cstype" | "deg" | "curv" | "parm" | "end" => {}
+            "vn" | "vp" | "usemtl" | "mtllib" | "s" | "l" | "p" | "cstype" | "deg" | "curv"
+            | "parm" | "end" => {}
             other => return Err(syntax(line, format!("unknown statement `{other}`"))),
         }
     }
@@ -96,18 +121,34 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
         return Err(syntax(text.lines().count(), "the file has no faces".into()));
     }
     let uvs = if vertex_uv.iter().all(|u| u.is_some()) {
-        Some(vertex_uv.iter().map(|u| texcoords[u.unwrap() as usize]).collect())
+        Some(
+            vertex_uv
+                .iter()
+                .map(|u| texcoords[u.unwrap() as usize])
+                .collect(),
+        )
     } else {
         None
     };
     let imported = weld(&positions, uvs, faces, groups);
-    imported.mesh.check().map_err(|issue| match issue.triangle() {
-        Some(t) => {
-            let face = imported.triangle_face[t] as usize;
-            ImportError::Face { path: path.to_path_buf(), face: face + 1, line: face_line[face], issue }
-        }
-        None => ImportError::Mesh { path: path.to_path_buf(), issue },
-    })?;
+    imported
+        .mesh
+        .check()
+        .map_err(|issue| match issue.triangle() {
+            Some(t) => {
+                let face = imported.triangle_face[t] as usize;
+                ImportError::Face {
+                    path: path.to_path_buf(),
+                    face: face + 1,
+                    line: face_line[face],
+                    issue,
+                }
+            }
+            None => ImportError::Mesh {
+                path: path.to_path_buf(),
+                issue,
+            },
+        })?;
     Ok(imported)
 }
 
@@ -121,7 +162,8 @@ mod tests {
 
     #[test]
     fn quads_groups_and_order() {
-        let m = parse_str("o sheet\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\ng top\nf 1 2 3 4\n").unwrap();
+        let m =
+            parse_str("o sheet\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\ng top\nf 1 2 3 4\n").unwrap();
         assert_eq!(m.mesh.triangles.len(), 2);
         assert_eq!(m.file_to_sim, vec![0, 1, 2, 3]);
         assert_eq!(m.mesh.groups["top"], vec![0, 1, 2, 3]);
@@ -129,24 +171,46 @@ mod tests {
 
     #[test]
     fn duplicated_seam_vertices_are_welded_and_mapped_back() {
-        let m = parse_str("v 0 0 0\nv 1 0 0\nv 1 0 1\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 4 5 3\n").unwrap();
+        let m =
+            parse_str("v 0 0 0\nv 1 0 0\nv 1 0 1\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 4 5 3\n").unwrap();
         assert_eq!(m.file_to_sim, vec![0, 1, 2, 1, 3]);
         assert_eq!(m.mesh.positions.len(), 4);
     }
 
     #[test]
     fn errors_name_file_line_and_element() {
-        let e = parse_str("v 0 0 0\nv 1 0 0\nf 1 2 3\n").unwrap_err().to_string();
-        assert!(e.starts_with("test.obj:3:") && e.contains("vertex index 3"), "{e}");
+        let e = parse_str("v 0 0 0\nv 1 0 0\nf 1 2 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("test.obj:3:") && e.contains("vertex index 3"),
+            "{e}"
+        );
         let e = parse_str("v 0 0 nan\n").unwrap_err().to_string();
         assert!(e.contains("test.obj:1:") && e.contains("not finite"), "{e}");
-        let e = parse_str("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap_err().to_string();
-        assert!(e.contains("face 1 (line 4)") && e.contains("degenerate"), "{e}");
+        let e = parse_str("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("face 1 (line 4)") && e.contains("degenerate"),
+            "{e}"
+        );
         let e = parse_str("v 0 0 0\nv 1 0\n").unwrap_err().to_string();
-        assert!(e.contains("test.obj:2:") && e.contains("needs 3 numbers"), "{e}");
-        let e = parse_str("v 0 0 0\nv 1 0 0\nv 0 0 1\nv 0 1 0\nv 0 -1 0\nf 1 2 3\nf 1 2 4\nf 1 2 5\n").unwrap_err().to_string();
-        assert!(e.contains("face 3 (line 8)") && e.contains("more than two triangles"), "{e}");
-        let e = load(Path::new("/nonexistent/cloth.obj")).unwrap_err().to_string();
+        assert!(
+            e.contains("test.obj:2:") && e.contains("needs 3 numbers"),
+            "{e}"
+        );
+        let e =
+            parse_str("v 0 0 0\nv 1 0 0\nv 0 0 1\nv 0 1 0\nv 0 -1 0\nf 1 2 3\nf 1 2 4\nf 1 2 5\n")
+                .unwrap_err()
+                .to_string();
+        assert!(
+            e.contains("face 3 (line 8)") && e.contains("more than two triangles"),
+            "{e}"
+        );
+        let e = load(Path::new("/nonexistent/cloth.obj"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("/nonexistent/cloth.obj"), "{e}");
     }
 }

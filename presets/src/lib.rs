@@ -30,14 +30,26 @@ const BUILT_IN: &[(&str, &str)] = &[
 
 /// Parses one preset file's text; `file` names it in errors.
 pub fn parse(file: &str, text: &str) -> Result<Preset, PresetError> {
-    let preset: Preset = toml::from_str(text).map_err(|e| PresetError::Invalid { file: file.into(), message: e.to_string() })?;
-    preset.material.validate().map_err(|message| PresetError::Invalid { file: file.into(), message })?;
+    let preset: Preset = toml::from_str(text).map_err(|e| PresetError::Invalid {
+        file: file.into(),
+        message: e.to_string(),
+    })?;
+    preset
+        .material
+        .validate()
+        .map_err(|message| PresetError::Invalid {
+            file: file.into(),
+            message,
+        })?;
     Ok(preset)
 }
 
 /// All built-in presets, sorted by name.
 pub fn built_in() -> Vec<Preset> {
-    let mut all: Vec<Preset> = BUILT_IN.iter().map(|(f, t)| parse(f, t).expect("built-in presets are valid")).collect();
+    let mut all: Vec<Preset> = BUILT_IN
+        .iter()
+        .map(|(f, t)| parse(f, t).expect("built-in presets are valid"))
+        .collect();
     all.sort_by(|a, b| a.name.cmp(&b.name));
     all
 }
@@ -45,10 +57,17 @@ pub fn built_in() -> Vec<Preset> {
 /// The built-in preset of that name.
 pub fn get(name: &str) -> Result<Preset, PresetError> {
     let all = built_in();
-    all.iter().find(|p| p.name == name).cloned().ok_or_else(|| PresetError::Unknown {
-        name: name.into(),
-        known: all.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "),
-    })
+    all.iter()
+        .find(|p| p.name == name)
+        .cloned()
+        .ok_or_else(|| PresetError::Unknown {
+            name: name.into(),
+            known: all
+                .iter()
+                .map(|p| p.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
 }
 
 #[cfg(test)]

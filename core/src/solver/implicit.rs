@@ -57,18 +57,25 @@ const CONTACT_MARGIN: f64 = 1e-4;
 
 /// Applies the filter S: zero for pinned rows, the tangent-plane projection for resting ones.
 fn filter(v: &mut [Vec3], constraint: &[u8], normal: &[Vec3]) {
-    v.par_iter_mut().zip(constraint).zip(normal).with_min_len(MIN_PAR_LEN).for_each(|((x, &c), n)| match c {
-        FREE => {}
-        RESTING => *x -= n * n.dot(x),
-        _ => *x = Vec3::zeros(),
-    });
+    v.par_iter_mut()
+        .zip(constraint)
+        .zip(normal)
+        .with_min_len(MIN_PAR_LEN)
+        .for_each(|((x, &c), n)| match c {
+            FREE => {}
+            RESTING => *x -= n * n.dot(x),
+            _ => *x = Vec3::zeros(),
+        });
 }
 
 impl ImplicitEuler {
     pub fn new(model: &ClothModel, tolerance: f64, max_iterations: usize) -> Self {
         let n = model.particle_count();
         let springs = [&model.stretch, &model.bend_springs];
-        let pairs: Vec<[u32; 2]> = springs.iter().flat_map(|s| s.a.iter().zip(&s.b).map(|(&a, &b)| [a, b])).collect();
+        let pairs: Vec<[u32; 2]> = springs
+            .iter()
+            .flat_map(|s| s.a.iter().zip(&s.b).map(|(&a, &b)| [a, b]))
+            .collect();
         let pattern = BlockPattern::from_elements(
             n,
             pairs
@@ -77,9 +84,22 @@ impl ImplicitEuler {
                 .chain(model.hinges.v.iter().map(|v| &v[..]))
                 .chain(model.shear.v.iter().map(|v| &v[..])),
         );
-        let spring_slots = pairs.iter().map(|p| pattern.element_slots::<2, 4>(p)).collect();
-        let hinge_slots = model.hinges.v.iter().map(|v| pattern.element_slots::<4, 16>(v)).collect();
-        let shear_slots = model.shear.v.iter().map(|v| pattern.element_slots::<3, 9>(v)).collect();
+        let spring_slots = pairs
+            .iter()
+            .map(|p| pattern.element_slots::<2, 4>(p))
+            .collect();
+        let hinge_slots = model
+            .hinges
+            .v
+            .iter()
+            .map(|v| pattern.element_slots::<4, 16>(v))
+            .collect();
+        let shear_slots = model
+            .shear
+            .v
+            .iter()
+            .map(|v| pattern.element_slots::<3, 9>(v))
+            .collect();
         let nnz = pattern.cols.len();
         let zeros = || vec![Vec3::zeros(); n];
         ImplicitEuler {
@@ -110,7 +130,13 @@ impl ImplicitEuler {
 
     /// Marks particles touching a collider (within their gap) as resting, with the normal Δv that
     /// stops their approach.
-    fn find_resting_contacts(&mut self, model: &ClothModel, x: &[Vec3], v: &[Vec3], env: &Environment) {
+    fn find_resting_contacts(
+        &mut self,
+        model: &ClothModel,
+        x: &[Vec3],
+        v: &[Vec3],
+        env: &Environment,
+    ) {
         let m = &model.material;
         for i in 0..x.len() {
             self.constraint[i] = if model.pinned[i] { PINNED } else { FREE };
@@ -151,7 +177,10 @@ impl ImplicitEuler {
     /// Elastic forces into `force` and stiffness K into `values`.
     fn assemble(&mut self, model: &ClothModel, x: &[Vec3]) {
         self.force.iter_mut().for_each(|f| *f = Vec3::zeros());
-        self.values.par_iter_mut().with_min_len(MIN_PAR_LEN).for_each(|b| *b = Block::zeros());
+        self.values
+            .par_iter_mut()
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|b| *b = Block::zeros());
         let (f, k) = (&mut self.force, &mut self.values);
         let mut slots = self.spring_slots.iter();
         for springs in [&model.stretch, &model.bend_springs] {
@@ -194,7 +223,9 @@ impl ImplicitEuler {
     fn solve(&mut self) -> usize {
         let p = &self.pattern;
         for (i, m) in self.preconditioner.iter_mut().enumerate() {
-            *m = self.values[p.diagonal[i] as usize].try_inverse().unwrap_or_else(Block::identity);
+            *m = self.values[p.diagonal[i] as usize]
+                .try_inverse()
+                .unwrap_or_else(Block::identity);
         }
         let (constraint, normal) = (&self.constraint, &self.contact_normal);
         let filter = |v: &mut [Vec3]| filter(v, constraint, normal);
@@ -206,10 +237,19 @@ impl ImplicitEuler {
             }
         }
         sparse::multiply(p, &self.values, &self.dv, &mut self.q);
-        self.r.par_iter_mut().zip(&self.rhs).zip(&self.q).with_min_len(MIN_PAR_LEN).for_each(|((r, b), q)| *r = b - q);
+        self.r
+            .par_iter_mut()
+            .zip(&self.rhs)
+            .zip(&self.q)
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|((r, b), q)| *r = b - q);
         filter(&mut self.r);
         let precondition = |pre: &[Block], r: &[Vec3], out: &mut [Vec3]| {
-            out.par_iter_mut().zip(pre).zip(r).with_min_len(MIN_PAR_LEN).for_each(|((o, m), r)| *o = m * r);
+            out.par_iter_mut()
+                .zip(pre)
+                .zip(r)
+                .with_min_len(MIN_PAR_LEN)
+                .for_each(|((o, m), r)| *o = m * r);
         };
         precondition(&self.preconditioner, &self.r, &mut self.c);
         let mut delta = sparse::dot(&self.r, &self.c);
@@ -226,13 +266,25 @@ impl ImplicitEuler {
                 break;
             }
             let alpha = delta / cq;
-            self.dv.par_iter_mut().zip(&self.c).with_min_len(MIN_PAR_LEN).for_each(|(x, c)| *x += c * alpha);
-            self.r.par_iter_mut().zip(&self.q).with_min_len(MIN_PAR_LEN).for_each(|(r, q)| *r -= q * alpha);
+            self.dv
+                .par_iter_mut()
+                .zip(&self.c)
+                .with_min_len(MIN_PAR_LEN)
+                .for_each(|(x, c)| *x += c * alpha);
+            self.r
+                .par_iter_mut()
+                .zip(&self.q)
+                .with_min_len(MIN_PAR_LEN)
+                .for_each(|(r, q)| *r -= q * alpha);
             precondition(&self.preconditioner, &self.r, &mut self.s);
             let next = sparse::dot(&self.r, &self.s);
             let beta = next / delta;
             delta = next;
-            self.c.par_iter_mut().zip(&self.s).with_min_len(MIN_PAR_LEN).for_each(|(c, s)| *c = s + *c * beta);
+            self.c
+                .par_iter_mut()
+                .zip(&self.s)
+                .with_min_len(MIN_PAR_LEN)
+                .for_each(|(c, s)| *c = s + *c * beta);
             filter(&mut self.c);
             iterations += 1;
         }
@@ -245,7 +297,13 @@ impl Solver for ImplicitEuler {
         "implicit"
     }
 
-    fn step(&mut self, model: &ClothModel, state: &mut ClothState, env: &Environment, h: f64) -> StepStats {
+    fn step(
+        &mut self,
+        model: &ClothModel,
+        state: &mut ClothState,
+        env: &Environment,
+        h: f64,
+    ) -> StepStats {
         let beta = model.material.damping;
         let n = model.particle_count();
         self.find_resting_contacts(model, &state.positions, &state.velocities, env);
@@ -258,10 +316,14 @@ impl Solver for ImplicitEuler {
             .zip(&self.force)
             .zip(&self.q)
             .zip(&model.lumped_mass)
-            .with_min_len(MIN_PAR_LEN).for_each(|(((b, f), kv), &m)| *b = (f + g * m) * h - kv * (h * (beta + h)));
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|(((b, f), kv), &m)| *b = (f + g * m) * h - kv * (h * (beta + h)));
         // A = M + (h² + h β) K + h D_air, with the air's drag linearised at v₀ (f = −D_air v).
         let scale = h * h + h * beta;
-        self.values.par_iter_mut().with_min_len(MIN_PAR_LEN).for_each(|b| *b *= scale);
+        self.values
+            .par_iter_mut()
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|b| *b *= scale);
         let drag = 0.5 * env.air.density * env.air.drag_coefficient;
         if drag > 0.0 {
             self.area_normals(model, &state.positions);
@@ -295,8 +357,15 @@ impl Solver for ImplicitEuler {
             if lambda > 0.0 {
                 let v = state.velocities[i] + self.dv[i];
                 let vt = v - nrm * nrm.dot(&v);
-                let (speed, stop) = (vt.norm(), self.contact_friction[i] * lambda / model.lumped_mass[i]);
-                self.dv[i] -= if speed <= stop { vt } else { vt * (stop / speed) };
+                let (speed, stop) = (
+                    vt.norm(),
+                    self.contact_friction[i] * lambda / model.lumped_mass[i],
+                );
+                self.dv[i] -= if speed <= stop {
+                    vt
+                } else {
+                    vt * (stop / speed)
+                };
             }
         }
 
@@ -308,7 +377,8 @@ impl Solver for ImplicitEuler {
             .zip(state.velocities.par_iter_mut())
             .zip(&self.dv)
             .zip(&self.constraint)
-            .with_min_len(MIN_PAR_LEN).for_each(|(((x, v), dv), &constraint)| match constraint {
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|(((x, v), dv), &constraint)| match constraint {
                 FREE => {
                     *v += dv;
                     *x += *v * h - half_h2g;
@@ -329,6 +399,10 @@ impl Solver for ImplicitEuler {
             model.material.thickness,
             model.material.friction,
         );
-        StepStats { substeps: 1, linear_iterations: iterations, contacts }
+        StepStats {
+            substeps: 1,
+            linear_iterations: iterations,
+            contacts,
+        }
     }
 }

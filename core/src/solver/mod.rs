@@ -33,13 +33,19 @@ pub struct Air {
 
 impl Default for Air {
     fn default() -> Self {
-        Air { density: 1.2, drag_coefficient: 1.2 }
+        Air {
+            density: 1.2,
+            drag_coefficient: 1.2,
+        }
     }
 }
 
 impl Air {
     pub fn vacuum() -> Self {
-        Air { density: 0.0, drag_coefficient: 0.0 }
+        Air {
+            density: 0.0,
+            drag_coefficient: 0.0,
+        }
     }
 }
 
@@ -63,7 +69,13 @@ pub trait Solver: Send {
     /// The name used in scene files and on the command line.
     fn name(&self) -> &'static str;
     /// Advances `state` by `dt` seconds, contacts included.
-    fn step(&mut self, model: &ClothModel, state: &mut ClothState, env: &Environment, dt: f64) -> StepStats;
+    fn step(
+        &mut self,
+        model: &ClothModel,
+        state: &mut ClothState,
+        env: &Environment,
+        dt: f64,
+    ) -> StepStats;
 }
 
 /// The solver methods weft offers.
@@ -104,14 +116,23 @@ pub struct SolverSettings {
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        SolverSettings { method: Method::Implicit, substeps: 4, tolerance: 1e-3, max_iterations: 200 }
+        SolverSettings {
+            method: Method::Implicit,
+            substeps: 4,
+            tolerance: 1e-3,
+            max_iterations: 200,
+        }
     }
 }
 
 impl SolverSettings {
     pub fn build(&self, model: &ClothModel) -> Box<dyn Solver> {
         match self.method {
-            Method::Implicit => Box::new(ImplicitEuler::new(model, self.tolerance, self.max_iterations)),
+            Method::Implicit => Box::new(ImplicitEuler::new(
+                model,
+                self.tolerance,
+                self.max_iterations,
+            )),
         }
     }
 }

@@ -1,0 +1,131 @@
+//! Baking: step a loaded scene frame by frame and write the caches as it goes.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use weft_core::{Vec3, World};
+use weft_exporters::pc2::Pc2Writer;
+use weft_exporters::{in_file_order, obj};
+
+use crate::scene::LoadedScene;
+
+/// Builds the world of a loaded scene.
+pub fn world(loaded: &LoadedScene) -> World {
+    let s = &loaded.scene;
+    let mut world = World::new(
+        Vec3::from(s.gravity),
+        loaded.colliders.clone(),
+        s.solver.clone(),
+    );
+    world.air = s.air;
+    for c in &loaded.cloths {
+        world.add_cloth(&c.name, c.model.clone());
+    }
+    world
+}
+
+fn as_f32(x: &[Vec3]) -> Vec<[f32; 3]> {
+    x.iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect()
+}
+
+/// What a bake wrote.
+pub struct BakeReport {
+    pub frames: usize,
+    pub files: Vec<PathBuf>,
+}
+
+/// Simulates the scene and writes, per cloth, the rest mesh (`NAME_rest.obj`), and the caches the
+/// scene's output asks for (`NAME.pc2`: frame 0 = rest, then one sample per frame; an OBJ per
+/// frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
+pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeReport> {
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create output folder {}", out.display()))?;
+    let formats = &loaded.scene.output.formats;
+    let (want_pc2, want_obj) = (
+        formats.iter().any(|f| f == "pc2"),
+        formats.iter().any(|f| f == "obj"),
+    );
+    let mut files = Vec::new();
+    let mut pc2 = Vec::new();
+    for c in &loaded.cloths {
+        let rest = in_file_order(&as_f32(&c.model.rest_positions), &c.imported.file_to_sim);
+        let path = out.join(format!("{}_rest.obj", c.name));
+        obj::write(
+            &path,
+            &rest,
+            &c.imported.file_faces,
+            &format!("weft rest mesh of cloth `{}`", c.name),
+        )?;
+        files.push(path);
+        if want_pc2 {
+            let path = out.join(format!("{}.pc2", c.name));
+            let mut w = Pc2Writer::create(&path, rest.len(), 0.0, 1.0)?;
+            w.write_frame(&rest)?;
+            pc2.push(w);
+            files.push(path);
+        }
+        if want_obj {
+            let dir = out.join(format!("{}_obj", c.name));
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            obj::write(
+                &dir.join(obj::frame_name(&c.name, 0)),
+                &rest,
+                &c.imported.file_faces,
+                "frame 0",
+            )?;
+            files.push(dir);
+        }
+    }
+    let mut world = world(loaded);
+    let frames = loaded.scene.frames;
+    let bar = if progress && std::io::stderr().is_terminal() {
+        let bar = indicatif::ProgressBar::new(frames as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})",
+            )
+            .unwrap()
+            .progress_chars("=> "),
+        );
+        bar.set_prefix("baking");
+        bar
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let dt = 1.0 / loaded.scene.fps;
+    let mut result = Ok(());
+    for frame in 1..=frames {
+        if let Err(e) = world.step_frame(dt) {
+            result = Err(anyhow::Error::new(e)
+                .context(format!("frames 0–{} were written and are valid", frame - 1)));
+            break;
+        }
+        for (k, (c, lc)) in world.cloths.iter().zip(&loaded.cloths).enumerate() {
+            let x = in_file_order(&as_f32(&c.state.positions), &lc.imported.file_to_sim);
+            if want_pc2 {
+                pc2[k].write_frame(&x)?;
+            }
+            if want_obj {
+                let path = out
+                    .join(format!("{}_obj", lc.name))
+                    .join(obj::frame_name(&lc.name, frame));
+                obj::write(
+                    &path,
+                    &x,
+                    &lc.imported.file_faces,
+                    &format!("frame {frame}"),
+                )?;
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    for w in pc2 {
+        w.finish()?;
+    }
+    result.map(|_| BakeReport { frames, files })
+}

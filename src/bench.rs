@@ -1,0 +1,108 @@
+//! `weft bench`: the reference scene at several resolutions, simulation only, with the numbers
+//! of `shared/scenes/tablecloth.md` (drape coefficient, lowest vertex, penetration, strain, speed).
+
+use std::time::Instant;
+
+use serde::Serialize;
+use weft_core::metrics;
+
+use crate::{bake, demo};
+
+/// One benchmark run.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchResult {
+    pub scene: String,
+    pub subdivisions: usize,
+    pub vertices: usize,
+    pub solver: String,
+    pub substeps: usize,
+    pub threads: usize,
+    pub frames: usize,
+    pub wall_s: f64,
+    pub cpu_s: f64,
+    pub ms_per_frame: f64,
+    pub linear_iterations: usize,
+    /// The seed's Formula 1, %.
+    pub drape_coefficient: f64,
+    pub lowest_vertex_m: f64,
+    /// Deepest a particle went into the tabletop over the whole run, m.
+    pub max_penetration_m: f64,
+    /// Largest edge strain over the whole run.
+    pub max_strain: f64,
+    /// Largest edge strain in the last frame.
+    pub final_strain: f64,
+    /// Largest particle speed in the last frame, m/s.
+    pub final_max_speed: f64,
+    /// `None` when stable, else the reason it stopped.
+    pub unstable: Option<String>,
+}
+
+/// CPU time of this process (all threads), s.
+pub fn cpu_seconds() -> f64 {
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: getrusage writes into the struct we own.
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// Runs the tablecloth at `n` subdivisions; `configure` may change the scene (solver, substeps).
+pub fn tablecloth(
+    n: usize,
+    configure: impl FnOnce(&mut crate::scene::Scene),
+) -> anyhow::Result<BenchResult> {
+    let (mut scene, mesh) = demo::tablecloth(n)?;
+    configure(&mut scene);
+    let loaded = scene.build(vec![mesh])?;
+    let mut world = bake::world(&loaded);
+    let frames = loaded.scene.frames;
+    let dt = 1.0 / loaded.scene.fps;
+    let (mut max_penetration, mut max_strain, mut iterations) = (0.0f64, 0.0f64, 0);
+    let mut unstable = None;
+    let (wall0, cpu0) = (Instant::now(), cpu_seconds());
+    let mut measure = std::time::Duration::ZERO;
+    for _ in 0..frames {
+        match world.step_frame(dt) {
+            Ok(s) => {
+                iterations += s.work.linear_iterations;
+                max_strain = max_strain.max(s.max_strain);
+            }
+            Err(e) => {
+                unstable = Some(e.to_string());
+                break;
+            }
+        }
+        // Penetration is measured each frame but not charged to the simulation's time.
+        let t = Instant::now();
+        max_penetration = max_penetration.max(metrics::penetration(
+            &world.colliders[0],
+            &world.cloths[0].state.positions,
+        ));
+        measure += t.elapsed();
+    }
+    let wall = (wall0.elapsed() - measure).as_secs_f64();
+    let cpu = cpu_seconds() - cpu0 - measure.as_secs_f64();
+    let c = &world.cloths[0];
+    let x = &c.state.positions;
+    let shadow = metrics::shadow_area(&c.model.triangles, x, 0.002);
+    Ok(BenchResult {
+        scene: "tablecloth".into(),
+        subdivisions: n,
+        vertices: c.model.particle_count(),
+        solver: loaded.scene.solver.method.name().into(),
+        substeps: loaded.scene.solver.substeps,
+        threads: rayon::current_num_threads(),
+        frames,
+        wall_s: wall,
+        cpu_s: cpu,
+        ms_per_frame: wall * 1000.0 / frames as f64,
+        linear_iterations: iterations,
+        drape_coefficient: metrics::drape_coefficient(shadow, 0.9, 2.4 * 2.4),
+        lowest_vertex_m: metrics::lowest_height(x),
+        max_penetration_m: max_penetration,
+        max_strain,
+        final_strain: metrics::max_edge_strain(&c.model, x).0,
+        final_max_speed: c.state.max_speed(),
+        unstable,
+    })
+}

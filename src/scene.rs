@@ -1,0 +1,308 @@
+//! The scene file (TOML): cloths with presets and pins, colliders, frames, fps, gravity, air,
+//! solver settings and outputs. Unknown keys and wrong types are errors with line and column.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use weft_core::solver::Air;
+use weft_core::{
+    BendingModel, ClothModel, Collider, ColliderShape, Material, SolverSettings, Vec3,
+};
+use weft_importers::ImportedMesh;
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Frames to simulate after frame 0 (the rest pose).
+    #[serde(default = "defaults::frames")]
+    pub frames: usize,
+    #[serde(default = "defaults::fps")]
+    pub fps: f64,
+    /// m/s².
+    #[serde(default = "defaults::gravity")]
+    pub gravity: [f64; 3],
+    #[serde(default)]
+    pub air: Air,
+    #[serde(default)]
+    pub solver: SolverSettings,
+    #[serde(default)]
+    pub output: Output,
+    #[serde(default, rename = "cloth")]
+    pub cloths: Vec<ClothSpec>,
+    #[serde(default, rename = "collider")]
+    pub colliders: Vec<ColliderSpec>,
+}
+
+mod defaults {
+    pub fn frames() -> usize {
+        100
+    }
+    pub fn fps() -> f64 {
+        25.0
+    }
+    pub fn gravity() -> [f64; 3] {
+        [0.0, -9.81, 0.0]
+    }
+    pub fn formats() -> Vec<String> {
+        vec!["pc2".into(), "obj".into()]
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// Cache formats besides the rest mesh: "pc2", "obj" (an OBJ per frame).
+    #[serde(default = "defaults::formats")]
+    pub formats: Vec<String>,
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Output {
+            formats: defaults::formats(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClothSpec {
+    pub name: String,
+    /// Mesh file (OBJ), relative to the scene file.
+    pub mesh: PathBuf,
+    #[serde(default = "default_preset")]
+    pub preset: String,
+    /// Per-parameter overrides of the preset.
+    #[serde(default)]
+    pub material: MaterialOverrides,
+    #[serde(default)]
+    pub bending: BendingModel,
+    /// Vertex groups (by name) or vertex indices (in the file's order, from 0) held fixed.
+    #[serde(default)]
+    pub pin: Vec<Pin>,
+}
+
+fn default_preset() -> String {
+    "cotton".into()
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Pin {
+    Vertex(u32),
+    Group(String),
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialOverrides {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub density: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stretch: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shear: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bending: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub thickness: Option<f64>,
+}
+
+impl MaterialOverrides {
+    pub fn apply(&self, m: &Material) -> Material {
+        Material {
+            density: self.density.unwrap_or(m.density),
+            stretch: self.stretch.unwrap_or(m.stretch),
+            shear: self.shear.unwrap_or(m.shear),
+            bending: self.bending.unwrap_or(m.bending),
+            damping: self.damping.unwrap_or(m.damping),
+            friction: self.friction.unwrap_or(m.friction),
+            thickness: self.thickness.unwrap_or(m.thickness),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ColliderSpec {
+    pub name: String,
+    /// "plane", "box", "sphere", "cylinder" or "capsule" (cylinders and capsules stand along +Y).
+    pub shape: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_height: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_extents: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal: Option<[f64; 3]>,
+    #[serde(default)]
+    pub translation: [f64; 3],
+    /// Axis × angle, radians.
+    #[serde(default)]
+    pub rotation: [f64; 3],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    #[serde(default)]
+    pub thickness: f64,
+}
+
+impl ColliderSpec {
+    pub fn build(&self) -> Result<Collider> {
+        let name = &self.name;
+        let v = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
+        let length = |key: &str, x: Option<f64>| -> Result<f64> {
+            match x {
+                None => bail!("collider `{name}`: a {} needs `{key}` (m)", self.shape),
+                Some(x) if !(x.is_finite() && x > 0.0) => {
+                    bail!("collider `{name}`: `{key}` must be a positive length in metres, got {x}")
+                }
+                Some(x) => Ok(x),
+            }
+        };
+        let shape = match self.shape.as_str() {
+            "plane" => {
+                let n = v(self.normal.unwrap_or([0.0, 1.0, 0.0]));
+                if n.norm() < 1e-12 {
+                    bail!("collider `{name}`: the plane's normal is zero");
+                }
+                ColliderShape::Plane { normal: n.normalize() }
+            }
+            "box" => {
+                let h = self.half_extents.ok_or_else(|| anyhow::anyhow!("collider `{name}`: a box needs `half_extents` (m)"))?;
+                for x in h {
+                    length("half_extents", Some(x))?;
+                }
+                ColliderShape::Box { half_extents: v(h) }
+            }
+            "sphere" => ColliderShape::Sphere { radius: length("radius", self.radius)? },
+            "cylinder" => ColliderShape::Cylinder { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
+            "capsule" => ColliderShape::Capsule { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
+            other => bail!("collider `{name}`: unknown shape `{other}` (known: plane, box, sphere, cylinder, capsule)"),
+        };
+        let mut c = Collider::new(name, shape, v(self.translation), v(self.rotation));
+        c.friction = self.friction;
+        c.thickness = self.thickness;
+        Ok(c)
+    }
+}
+
+/// A cloth ready to simulate: its mesh as imported and the model built from it.
+pub struct LoadedCloth {
+    pub name: String,
+    pub imported: ImportedMesh,
+    pub model: ClothModel,
+}
+
+/// A scene with its meshes read and its models built.
+pub struct LoadedScene {
+    pub scene: Scene,
+    pub cloths: Vec<LoadedCloth>,
+    pub colliders: Vec<Collider>,
+}
+
+impl Scene {
+    /// Parses scene text; `file` names it in errors (which carry line and column).
+    pub fn parse(file: &Path, text: &str) -> Result<Scene> {
+        let scene: Scene = toml::from_str(text)
+            .map_err(|e| anyhow::anyhow!("{}: {}", file.display(), located(text, &e)))?;
+        if !(scene.fps.is_finite() && scene.fps > 0.0) {
+            bail!(
+                "{}: fps must be positive, got {}",
+                file.display(),
+                scene.fps
+            );
+        }
+        if scene.solver.substeps == 0 {
+            bail!("{}: [solver] substeps must be at least 1", file.display());
+        }
+        if scene.cloths.is_empty() {
+            bail!("{}: the scene has no [[cloth]]", file.display());
+        }
+        for f in &scene.output.formats {
+            if !matches!(f.as_str(), "pc2" | "obj") {
+                bail!(
+                    "{}: unknown output format `{f}` (known: pc2, obj)",
+                    file.display()
+                );
+            }
+        }
+        Ok(scene)
+    }
+
+    /// Reads a scene file and everything it refers to.
+    pub fn load(path: &Path) -> Result<LoadedScene> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read scene file {}", path.display()))?;
+        let scene = Scene::parse(path, &text)?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut meshes = Vec::new();
+        for c in &scene.cloths {
+            meshes.push(weft_importers::load(&base.join(&c.mesh))?);
+        }
+        scene.build(meshes)
+    }
+
+    /// Builds models from already-imported meshes, one per `[[cloth]]`, in order.
+    pub fn build(self, meshes: Vec<ImportedMesh>) -> Result<LoadedScene> {
+        let mut cloths = Vec::new();
+        for (spec, imported) in self.cloths.iter().zip(meshes) {
+            let preset = weft_presets::get(&spec.preset)
+                .with_context(|| format!("cloth `{}`", spec.name))?;
+            let material = spec.material.apply(&preset.material);
+            let mut pins = Vec::new();
+            for p in &spec.pin {
+                match p {
+                    Pin::Vertex(i) => match imported.file_to_sim.get(*i as usize) {
+                        Some(&s) => pins.push(s),
+                        None => bail!("cloth `{}`: pinned vertex {i} does not exist (the mesh has {} vertices)", spec.name, imported.file_to_sim.len()),
+                    },
+                    Pin::Group(g) => match imported.mesh.groups.get(g) {
+                        Some(vs) => pins.extend_from_slice(vs),
+                        None => bail!(
+                            "cloth `{}`: no vertex group `{g}` in its mesh (groups: {})",
+                            spec.name,
+                            imported.mesh.groups.keys().cloned().collect::<Vec<_>>().join(", ")
+                        ),
+                    },
+                }
+            }
+            let model = ClothModel::new(&imported.mesh, &material, &pins, spec.bending)
+                .with_context(|| format!("cloth `{}`", spec.name))?;
+            cloths.push(LoadedCloth {
+                name: spec.name.clone(),
+                imported,
+                model,
+            });
+        }
+        let colliders = self
+            .colliders
+            .iter()
+            .map(|c| c.build())
+            .collect::<Result<Vec<_>>>()?;
+        Ok(LoadedScene {
+            scene: self,
+            cloths,
+            colliders,
+        })
+    }
+}
+
+/// The parse error with its line and column spelled out.
+fn located(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim().to_string();
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1;
+            format!("line {line}, column {column}: {message}")
+        }
+        None => message,
+    }
+}
