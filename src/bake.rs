@@ -25,7 +25,8 @@ pub fn world(loaded: &LoadedScene) -> World {
     world
 }
 
-fn as_f32(x: &[Vec3]) -> Vec<[f32; 3]> {
+/// Positions as the f32 triples caches store.
+pub fn as_f32(x: &[Vec3]) -> Vec<[f32; 3]> {
     x.iter()
         .map(|p| [p.x as f32, p.y as f32, p.z as f32])
         .collect()
