@@ -52,7 +52,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     let mut files = Vec::new();
     let mut pc2 = Vec::new();
     for c in &loaded.cloths {
-        let rest = in_file_order(&as_f32(&c.model.rest_positions), &c.imported.file_to_sim);
+        let rest = in_file_order(&c.model.rest_positions, &c.imported.file_to_sim);
         let path = out.join(format!("{}_rest.obj", c.name));
         obj::write(
             &path,
@@ -106,7 +106,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             break;
         }
         for (k, (c, lc)) in world.cloths.iter().zip(&loaded.cloths).enumerate() {
-            let x = in_file_order(&as_f32(&c.state.positions), &lc.imported.file_to_sim);
+            let x = in_file_order(&c.state.positions, &lc.imported.file_to_sim);
             if want_pc2 {
                 pc2[k].write_frame(&x)?;
             }

@@ -150,12 +150,7 @@ fn write_scene(name: &str, subdivisions: usize, dir: &PathBuf) -> Result<()> {
     }
     let (scene, mesh) = demo::tablecloth(subdivisions)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let rest: Vec<[f32; 3]> = mesh
-        .mesh
-        .positions
-        .iter()
-        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
-        .collect();
+    let rest = bake::as_f32(&mesh.mesh.positions);
     weft_exporters::obj::write(
         &dir.join(&scene.cloths[0].mesh),
         &rest,

@@ -13,12 +13,7 @@ use weft_core::*;
 fn obj_of_the_demo_grid_gives_the_same_model() {
     let dir = tempfile::tempdir().unwrap();
     let (_, mesh) = demo::tablecloth(8).unwrap();
-    let rest: Vec<[f32; 3]> = mesh
-        .mesh
-        .positions
-        .iter()
-        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
-        .collect();
+    let rest = bake::as_f32(&mesh.mesh.positions);
     let path = dir.path().join("grid.obj");
     weft_exporters::obj::write(&path, &rest, &mesh.file_faces, "test").unwrap();
     let read = weft_importers::load(&path).unwrap();

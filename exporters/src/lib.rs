@@ -58,10 +58,17 @@ pub fn write_atomically(
     })
 }
 
-/// Positions of one frame in the file's own vertex order: `file_to_sim[k]` is the simulated
-/// particle for the file's vertex `k` (welded seams copy one particle to every split vertex).
-pub fn in_file_order(positions: &[[f32; 3]], file_to_sim: &[u32]) -> Vec<[f32; 3]> {
-    file_to_sim.iter().map(|&i| positions[i as usize]).collect()
+/// Positions of one frame as caches store them: f32, in the file's own vertex order.
+/// `file_to_sim[k]` is the simulated particle for the file's vertex `k` (welded seams copy one
+/// particle to every split vertex).
+pub fn in_file_order(positions: &[weft_core::Vec3], file_to_sim: &[u32]) -> Vec<[f32; 3]> {
+    file_to_sim
+        .iter()
+        .map(|&i| {
+            let p = positions[i as usize];
+            [p.x as f32, p.y as f32, p.z as f32]
+        })
+        .collect()
 }
 
 pub(crate) fn write_f32s(
