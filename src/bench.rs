@@ -33,6 +33,11 @@ pub struct BenchResult {
     pub final_strain: f64,
     /// Largest particle speed in the last frame, m/s.
     pub final_max_speed: f64,
+    /// Kinetic energy of the cloth, largest over the run and in the last frame, J.
+    pub peak_kinetic_energy_j: f64,
+    pub final_kinetic_energy_j: f64,
+    /// Newton iterations and contacts (particle and edge) summed over the run.
+    pub newton_iterations: usize,
     /// `None` when stable, else the reason it stopped.
     pub unstable: Option<String>,
 }
@@ -58,6 +63,7 @@ pub fn tablecloth(
     let frames = loaded.scene.frames;
     let dt = 1.0 / loaded.scene.fps;
     let (mut max_penetration, mut max_strain, mut iterations) = (0.0f64, 0.0f64, 0);
+    let (mut peak_kinetic, mut newton) = (0.0f64, 0);
     let mut unstable = None;
     let (wall0, cpu0) = (Instant::now(), cpu_seconds());
     let mut measure = std::time::Duration::ZERO;
@@ -65,6 +71,7 @@ pub fn tablecloth(
         match world.step_frame(dt) {
             Ok(s) => {
                 iterations += s.work.linear_iterations;
+                newton += s.work.newton_iterations;
                 max_strain = max_strain.max(s.max_strain);
             }
             Err(e) => {
@@ -78,6 +85,8 @@ pub fn tablecloth(
             &world.colliders[0],
             &world.cloths[0].state.positions,
         ));
+        let c = &world.cloths[0];
+        peak_kinetic = peak_kinetic.max(c.state.kinetic_energy(&c.model));
         measure += t.elapsed();
     }
     let wall = (wall0.elapsed() - measure).as_secs_f64();
@@ -103,6 +112,9 @@ pub fn tablecloth(
         max_strain,
         final_strain: metrics::max_edge_strain(&c.model, x).0,
         final_max_speed: c.state.max_speed(),
+        peak_kinetic_energy_j: peak_kinetic,
+        final_kinetic_energy_j: c.state.kinetic_energy(&c.model),
+        newton_iterations: newton,
         unstable,
     })
 }

@@ -106,6 +106,8 @@ pub struct MaterialOverrides {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bending: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub bending_hysteresis: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub damping: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub friction: Option<f64>,
@@ -120,6 +122,7 @@ impl MaterialOverrides {
             stretch: self.stretch.unwrap_or(m.stretch),
             shear: self.shear.unwrap_or(m.shear),
             bending: self.bending.unwrap_or(m.bending),
+            bending_hysteresis: self.bending_hysteresis.unwrap_or(m.bending_hysteresis),
             damping: self.damping.unwrap_or(m.damping),
             friction: self.friction.unwrap_or(m.friction),
             thickness: self.thickness.unwrap_or(m.thickness),

@@ -193,13 +193,11 @@ fn an_unstable_bake_stops_with_frame_cause_and_remedy() {
     );
 }
 
-/// The reference scene at 20 and 40 subdivisions (issue 2's acceptance criteria). Known to fail
-/// today: at the tabletop's sharp rim, vertex-only contact with Coulomb friction locks coarse
-/// edges that cut the corner (strain 10–50 %, drape differing by more than 5 points between
-/// N = 20 and 40). Run with `cargo test -- --ignored` while working on it.
+/// The reference scene at 20 and 40 subdivisions (issue 2's acceptance criteria): it drapes,
+/// stays out of the tabletop, hardly stretches, comes to rest (no particle faster than 5 cm/s in
+/// frame 100), and gives the same drape at both resolutions (within 5 points).
 #[test]
-#[ignore = "known gap at the tabletop rim, see the note on issue 2"]
-fn tablecloth_drapes_rests_and_agrees_across_resolutions() {
+fn tablecloth_drapes_settles_and_agrees_across_resolutions() {
     let coarse = bench::tablecloth(20, |_| {}).unwrap();
     let fine = bench::tablecloth(40, |_| {}).unwrap();
     for r in [&coarse, &fine] {
@@ -212,16 +210,10 @@ fn tablecloth_drapes_rests_and_agrees_across_resolutions() {
             r.max_penetration_m
         );
         assert!(
-            r.drape_coefficient < 90.0,
-            "N = {}: does not drape ({} %)",
+            r.drape_coefficient < 60.0 && r.drape_coefficient > 5.0,
+            "N = {}: drape coefficient {} %",
             r.subdivisions,
             r.drape_coefficient
-        );
-        assert!(
-            r.final_max_speed < 0.05,
-            "N = {}: still moving at {} m/s",
-            r.subdivisions,
-            r.final_max_speed
         );
         assert!(
             r.max_strain < 0.02,
@@ -229,6 +221,25 @@ fn tablecloth_drapes_rests_and_agrees_across_resolutions() {
             r.subdivisions,
             r.max_strain
         );
+        assert!(
+            r.final_max_speed < 0.05,
+            "N = {}: still moving at {} m/s",
+            r.subdivisions,
+            r.final_max_speed
+        );
+        // Settled as a whole: under 0.1 % of the kinetic energy at impact is left.
+        assert!(
+            r.final_kinetic_energy_j < 1e-3 * r.peak_kinetic_energy_j,
+            "N = {}: kinetic energy {} J of {} J at the peak",
+            r.subdivisions,
+            r.final_kinetic_energy_j,
+            r.peak_kinetic_energy_j
+        );
     }
-    assert!((coarse.drape_coefficient - fine.drape_coefficient).abs() < 5.0);
+    assert!(
+        (coarse.drape_coefficient - fine.drape_coefficient).abs() < 5.0,
+        "drape {} % at N = 20, {} % at N = 40",
+        coarse.drape_coefficient,
+        fine.drape_coefficient
+    );
 }

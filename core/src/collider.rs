@@ -7,7 +7,7 @@ use parry3d::math::{Pose, Vector};
 use parry3d::query::Ray;
 use std::sync::Arc;
 
-use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, HalfSpace, Shape};
+use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, HalfSpace, Segment, Shape};
 
 use crate::Vec3;
 
@@ -135,6 +135,24 @@ impl Collider {
 }
 
 impl Collider {
+    /// The point of segment `a b` nearest to (or deepest in) the shape, as the segment parameter
+    /// t ∈ [0, 1], with its signed distance from the surface and the shape's outward normal there;
+    /// `None` when the segment is farther than `prediction` from it.
+    pub fn segment_contact(&self, a: &Vec3, b: &Vec3, prediction: f64) -> Option<(f64, f64, Vec3)> {
+        let segment = Segment::new(to_parry(a), to_parry(b));
+        let c = parry3d::query::contact(
+            &Pose::IDENTITY,
+            &segment,
+            &self.pose,
+            &*self.parry,
+            prediction as f32,
+        )
+        .ok()??;
+        let (p, ab) = (from_parry(c.point1), b - a);
+        let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+        Some((t, c.dist as f64, from_parry(c.normal2)))
+    }
+
     /// Where the straight path `from → to` first enters the shape, with the outward normal there.
     pub fn first_hit(&self, from: &Vec3, to: &Vec3) -> Option<(Vec3, Vec3)> {
         let ray = Ray::new(to_parry(from), to_parry(&(to - from)));
@@ -148,13 +166,12 @@ impl Collider {
     }
 }
 
-/// Keeps particles `thickness` off every collider, with no bounce and Coulomb friction.
-/// A particle that went inside from outside during the step is put back onto the face its path
-/// entered (continuous, so it cannot pass a thin part or come out of the far face); one within the
-/// gap is pushed out along the surface normal. Then
-/// the normal velocity into the surface is removed (impulse `j_n = m Δv_n`) and the tangential
-/// velocity is reduced by at most `μ Δv_n`, stopping the particle if that is enough (static friction).
-/// Returns the number of particle contacts.
+/// The impacts a substep did not stop: a particle that ended inside a collider is put back `gap`
+/// off the face its path entered (continuous, so it cannot pass a thin part or come out of the far
+/// face; one that started inside goes out along the nearest normal), its velocity into the
+/// surface is removed (impulse `j_n = m Δv_n`, no bounce) and its tangential velocity reduced by at
+/// most `μ Δv_n` (Coulomb). Particles within the gap but outside are left to the contact springs
+/// of `contact`. Returns the number of impacts.
 pub fn resolve_contacts(
     colliders: &[Collider],
     previous: &[Vec3],
@@ -178,11 +195,11 @@ pub fn resolve_contacts(
                 continue;
             }
             let (d, mut n) = c.signed_distance(x);
-            if d >= gap {
+            if d >= 0.0 {
                 continue;
             }
             contacts += 1;
-            match (d < 0.0).then(|| c.first_hit(x0, x)).flatten() {
+            match c.first_hit(x0, x) {
                 Some((entry, normal)) if c.signed_distance(x0).0 >= 0.0 => {
                     // Onto the entered face's plane, keeping the motion along it (friction below
                     // decides how much of that survives).
@@ -251,6 +268,30 @@ mod tests {
         resolve_contacts(&[plate], &previous, &mut x, &mut v, &[false], 0.001, 0.3);
         assert!((x[0].y - 0.0035).abs() < 1e-6, "{:?}", x[0]);
         assert!(v[0].y.abs() < 1e-9);
+    }
+
+    #[test]
+    fn an_edge_across_the_rim_touches_it_between_its_ends() {
+        let top = Collider::new(
+            "top",
+            ColliderShape::Cylinder {
+                radius: 0.9,
+                half_height: 0.05,
+            },
+            Vec3::new(0.0, 0.85, 0.0),
+            Vec3::zeros(),
+        );
+        let (a, b) = (Vec3::new(0.85, 0.902, 0.0), Vec3::new(0.902, 0.85, 0.0));
+        let (t, d, n) = top.segment_contact(&a, &b, 0.002).unwrap();
+        // The chord cuts the corner: its middle lies about 1.4 cm inside the rim.
+        assert!((t - 0.5).abs() < 0.01 && d < -0.01, "{t} {d}");
+        assert!(
+            (n - Vec3::new(1.0, 1.0, 0.0).normalize()).norm() < 0.05,
+            "{n:?}"
+        );
+        assert!(top
+            .segment_contact(&Vec3::new(0.0, 1.0, 0.0), &Vec3::new(0.1, 1.0, 0.0), 0.002)
+            .is_none());
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! advances, and a `World` steps cloths against colliders frame by frame.
 
 pub mod collider;
+pub mod contact;
 pub mod elements;
 pub mod hinge;
 pub mod material;

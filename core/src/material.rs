@@ -15,6 +15,11 @@ pub struct Material {
     pub shear: f64,
     /// Bending rigidity per unit width, N·m (moment per width per curvature).
     pub bending: f64,
+    /// Bending hysteresis per unit width, N·m/m (Kawabata's HB, half the width of the moment–
+    /// curvature loop): a rate-independent friction moment that opposes any change of a fold.
+    /// It is the fabric's own internal friction (yarns rubbing) and what lets folds settle.
+    #[serde(default)]
+    pub bending_hysteresis: f64,
     /// Stiffness-proportional (Rayleigh) damping of the fabric's internal friction, s:
     /// damping force = −damping · K · v. It does not slow rigid motion, so free fall stays free.
     pub damping: f64,
@@ -32,6 +37,7 @@ impl Material {
             stretch: 2000.0,
             shear: 50.0,
             bending: 5.0e-6,
+            bending_hysteresis: 1.0e-4,
             damping: 2.0e-3,
             friction: 0.8,
             thickness: 2.0e-3,
@@ -40,11 +46,17 @@ impl Material {
 
     /// Refuses parameters no fabric has; the message names the parameter and its unit.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, &str, bool); 7] = [
+        let checks: [(&str, f64, &str, bool); 8] = [
             ("density", self.density, "kg/m²", self.density > 0.0),
             ("stretch", self.stretch, "N/m", self.stretch > 0.0),
             ("shear", self.shear, "N/m", self.shear >= 0.0),
             ("bending", self.bending, "N·m", self.bending >= 0.0),
+            (
+                "bending_hysteresis",
+                self.bending_hysteresis,
+                "N·m/m",
+                self.bending_hysteresis >= 0.0,
+            ),
             ("damping", self.damping, "s", self.damping >= 0.0),
             ("friction", self.friction, "", self.friction >= 0.0),
             ("thickness", self.thickness, "m", self.thickness > 0.0),

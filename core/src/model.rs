@@ -55,6 +55,8 @@ pub struct Hinges {
     pub v: Vec<[u32; 4]>,
     pub rest_angle: Vec<f64>,
     pub stiffness: Vec<f64>,
+    /// Friction moment opposing the fold's rate: bending hysteresis × edge length, N·m.
+    pub hysteresis: Vec<f64>,
 }
 
 /// In-plane shear per triangle (Baraff–Witkin): with the deformation gradient's warp and weft
@@ -93,6 +95,8 @@ pub struct ClothModel {
     pub shear: ShearElements,
     pub material: Material,
     pub bending_model: BendingModel,
+    /// The shortest rest edge, m (the length scale for solver tolerances).
+    pub shortest_edge: f64,
 }
 
 impl ClothModel {
@@ -145,6 +149,7 @@ impl ClothModel {
                 hinges
                     .stiffness
                     .push(2.0 * material.bending * l * l / areas);
+                hinges.hysteresis.push(material.bending_hysteresis * l);
             }
         }
 
@@ -198,7 +203,13 @@ impl ClothModel {
                 .ok_or(ModelError::PinOutOfRange { index: p, count: n })? = true;
         }
 
+        let shortest_edge = stretch
+            .rest_length
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
         Ok(ClothModel {
+            shortest_edge,
             rest_positions: mesh.positions.clone(),
             triangles: mesh.triangles.clone(),
             lumped_mass,

@@ -1,27 +1,34 @@
-//! Implicit (backward) Euler after Baraff & Witkin 1998: one Newton step per substep,
+//! Implicit (backward) Euler after Baraff & Witkin 1998, with Newton iterations:
 //!
 //!   (M + h D + h² K) Δv = h (f(x₀) + M g − D v₀ − h K v₀),   D = β K (Rayleigh damping),
 //!
 //! solved by conjugate gradients with a block-Jacobi preconditioner, filtered (Baraff–Witkin's
-//! modified PCG) so that pinned particles do not move and particles resting on a collider cannot
-//! move into it: their normal Δv is prescribed and CG works in the tangent plane. The impulse each
-//! such constraint applied, λ = n·(A Δv − b), bounds their friction (|Δv_t| ≤ μ λ / m) and, when it
-//! pulls (λ < 0), releases the particle for the next substep. Gravity, being constant, is integrated exactly: x₁ = x₀ + h v₁ − ½ h² g,
-//! so free fall has no time-step error. Stiffness is the PSD part of −∂f/∂x (see `elements`).
+//! modified PCG) so that pinned particles do not move. Contact (see `contact`) enters the same
+//! system: its penalty spring and damping along the normal, and friction as a tangential damping
+//! that can stop a particle but never reverse it, so the springs around a particle know it is held.
+//! Gravity is integrated exactly for particles that touch nothing (x₁ = x₀ + h v₁ − ½ h² g), so
+//! free fall has no time-step error; touching ones take x₁ = x₀ + h v₁, so a cloth resting on a
+//! table has zero velocity. Stiffness is the PSD part of −∂f/∂x (see `elements`).
 
 use rayon::prelude::*;
 
 use super::{Environment, Solver, StepStats};
 use crate::collider::resolve_contacts;
+use crate::contact::{self, Contacts, STICK_SPEED};
 use crate::elements;
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, MIN_PAR_LEN};
 use crate::state::ClothState;
 use crate::Vec3;
 
+/// Fold rate below which bending hysteresis acts as sticking, rad/s.
+const STICK_RATE: f64 = 1e-2;
+
 pub struct ImplicitEuler {
     tolerance: f64,
     max_iterations: usize,
+    newton_iterations: usize,
+    newton_tolerance: f64,
     pattern: BlockPattern,
     /// Slots of each spring's (aa, ab, ba, bb) blocks; stretch springs first, then bend springs.
     spring_slots: Vec<[u32; 4]>,
@@ -37,39 +44,40 @@ pub struct ImplicitEuler {
     s: Vec<Vec3>,
     preconditioner: Vec<Block>,
     previous: Vec<Vec3>,
-    /// Per particle: 0 free, 1 resting on a collider (normal constrained), 2 pinned.
-    constraint: Vec<u8>,
-    contact_normal: Vec<Vec3>,
-    /// Prescribed Δv along the normal for resting particles.
-    contact_dvn: Vec<f64>,
-    contact_friction: Vec<f64>,
-    /// Particles whose contact pulled last substep: free for this one.
-    released: Vec<bool>,
+    /// The Newton iterate v₁ and its end-of-substep positions x₁.
+    velocity: Vec<Vec3>,
+    x1: Vec<Vec3>,
+    /// ½ h² g for free particles (gravity integrated exactly), zero for touching ones.
+    drift: Vec<Vec3>,
+    /// Normal force the contacts put on each particle at x₀, N.
+    support: Vec<Vec3>,
+    contacts: Contacts,
+    /// ∂θ/∂x of each hinge at the last assembly.
+    hinge_grad: Vec<[Vec3; 4]>,
     /// Per particle: area-weighted normal (length = its share of area, m²).
     area_normal: Vec<Vec3>,
 }
 
-const FREE: u8 = 0;
-const RESTING: u8 = 1;
-const PINNED: u8 = 2;
-/// How far beyond its gap a particle still counts as resting, m.
-const CONTACT_MARGIN: f64 = 1e-4;
-
-/// Applies the filter S: zero for pinned rows, the tangent-plane projection for resting ones.
-fn filter(v: &mut [Vec3], constraint: &[u8], normal: &[Vec3]) {
+/// Zeroes the rows of pinned particles (the filter S of Baraff–Witkin).
+fn filter(v: &mut [Vec3], pinned: &[bool]) {
     v.par_iter_mut()
-        .zip(constraint)
-        .zip(normal)
+        .zip(pinned)
         .with_min_len(MIN_PAR_LEN)
-        .for_each(|((x, &c), n)| match c {
-            FREE => {}
-            RESTING => *x -= n * n.dot(x),
-            _ => *x = Vec3::zeros(),
+        .for_each(|(x, &p)| {
+            if p {
+                *x = Vec3::zeros()
+            }
         });
 }
 
 impl ImplicitEuler {
-    pub fn new(model: &ClothModel, tolerance: f64, max_iterations: usize) -> Self {
+    pub fn new(
+        model: &ClothModel,
+        tolerance: f64,
+        max_iterations: usize,
+        newton_iterations: usize,
+        newton_tolerance: f64,
+    ) -> Self {
         let n = model.particle_count();
         let springs = [&model.stretch, &model.bend_springs];
         let pairs: Vec<[u32; 2]> = springs
@@ -105,6 +113,8 @@ impl ImplicitEuler {
         ImplicitEuler {
             tolerance,
             max_iterations,
+            newton_iterations: newton_iterations.max(1),
+            newton_tolerance,
             pattern,
             spring_slots,
             hinge_slots,
@@ -119,46 +129,13 @@ impl ImplicitEuler {
             s: zeros(),
             preconditioner: vec![Block::zeros(); n],
             previous: zeros(),
-            constraint: vec![FREE; n],
-            contact_normal: zeros(),
-            contact_dvn: vec![0.0; n],
-            contact_friction: vec![0.0; n],
-            released: vec![false; n],
+            velocity: zeros(),
+            x1: zeros(),
+            drift: zeros(),
+            support: zeros(),
+            contacts: Contacts::default(),
+            hinge_grad: vec![[Vec3::zeros(); 4]; model.hinges.v.len()],
             area_normal: zeros(),
-        }
-    }
-
-    /// Marks particles touching a collider (within their gap) as resting, with the normal Δv that
-    /// stops their approach.
-    fn find_resting_contacts(
-        &mut self,
-        model: &ClothModel,
-        x: &[Vec3],
-        v: &[Vec3],
-        env: &Environment,
-    ) {
-        let m = &model.material;
-        for i in 0..x.len() {
-            self.constraint[i] = if model.pinned[i] { PINNED } else { FREE };
-            if model.pinned[i] || self.released[i] {
-                continue;
-            }
-            let mut deepest = f64::INFINITY;
-            for c in env.colliders {
-                let gap = m.thickness + c.thickness;
-                if !c.may_touch(&x[i], gap + CONTACT_MARGIN) {
-                    continue;
-                }
-                let (d, n) = c.signed_distance(&x[i]);
-                if d < gap + CONTACT_MARGIN && d - gap < deepest {
-                    deepest = d - gap;
-                    self.constraint[i] = RESTING;
-                    self.contact_normal[i] = n;
-                    // Stop the approach; the contact pass after the update restores the gap.
-                    self.contact_dvn[i] = -v[i].dot(&n);
-                    self.contact_friction[i] = c.friction.unwrap_or(m.friction);
-                }
-            }
         }
     }
 
@@ -172,6 +149,20 @@ impl ImplicitEuler {
                 self.area_normal[i as usize] += share;
             }
         }
+    }
+
+    /// x₁ = x₀ + h v − ½h²a for every particle that is not pinned.
+    fn predict(&mut self, model: &ClothModel, x0: &[Vec3], h: f64) {
+        self.x1
+            .par_iter_mut()
+            .zip(x0)
+            .zip(&self.velocity)
+            .zip(&self.drift)
+            .zip(&model.pinned)
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|((((x, x0), v), d), &pinned)| {
+                *x = if pinned { *x0 } else { x0 + v * h - d }
+            });
     }
 
     /// Elastic forces into `force` and stiffness K into `values`.
@@ -197,6 +188,7 @@ impl ImplicitEuler {
         }
         for (i, s) in self.hinge_slots.iter().enumerate() {
             let (fh, g, kh) = elements::hinge(&model.hinges, i, x);
+            self.hinge_grad[i] = g;
             let v = model.hinges.v[i];
             for a in 0..4 {
                 f[v[a] as usize] += fh[a];
@@ -219,23 +211,18 @@ impl ImplicitEuler {
         }
     }
 
-    /// Filtered, block-Jacobi preconditioned CG on A Δv = rhs, warm-started from the last Δv.
-    fn solve(&mut self) -> usize {
+    /// Filtered, block-Jacobi preconditioned CG on A Δv = rhs, warm-started from `dv`.
+    fn solve(&mut self, pinned: &[bool]) -> usize {
         let p = &self.pattern;
         for (i, m) in self.preconditioner.iter_mut().enumerate() {
             *m = self.values[p.diagonal[i] as usize]
                 .try_inverse()
                 .unwrap_or_else(Block::identity);
         }
-        let (constraint, normal) = (&self.constraint, &self.contact_normal);
-        let filter = |v: &mut [Vec3]| filter(v, constraint, normal);
-        // Start from z + S Δv_previous: the prescribed part plus the last solution's free part.
+        let pinned = pinned;
+        let filter = |v: &mut [Vec3]| filter(v, pinned);
+        // Start from S Δv_previous (warm start; pinned rows stay zero).
         filter(&mut self.dv);
-        for (i, dv) in self.dv.iter_mut().enumerate() {
-            if constraint[i] == RESTING {
-                *dv += normal[i] * self.contact_dvn[i];
-            }
-        }
         sparse::multiply(p, &self.values, &self.dv, &mut self.q);
         self.r
             .par_iter_mut()
@@ -305,92 +292,199 @@ impl Solver for ImplicitEuler {
         h: f64,
     ) -> StepStats {
         let beta = model.material.damping;
-        let n = model.particle_count();
-        self.find_resting_contacts(model, &state.positions, &state.velocities, env);
-        self.assemble(model, &state.positions);
-        // q = K v₀, then rhs = h (f + M g) − h (β + h) K v₀.
-        sparse::multiply(&self.pattern, &self.values, &state.velocities, &mut self.q);
         let g = env.gravity;
-        self.rhs
-            .par_iter_mut()
-            .zip(&self.force)
-            .zip(&self.q)
-            .zip(&model.lumped_mass)
-            .with_min_len(MIN_PAR_LEN)
-            .for_each(|(((b, f), kv), &m)| *b = (f + g * m) * h - kv * (h * (beta + h)));
-        // A = M + (h² + h β) K + h D_air, with the air's drag linearised at v₀ (f = −D_air v).
-        let scale = h * h + h * beta;
-        self.values
-            .par_iter_mut()
-            .with_min_len(MIN_PAR_LEN)
-            .for_each(|b| *b *= scale);
+        let (x0, v0) = (&state.positions, &state.velocities);
+        self.contacts.find(env.colliders, model, x0);
+        // Free particles fall exactly (x₁ = x₀ + h v₁ − ½h²g); those touching something take
+        // the plain backward-Euler update x₁ = x₀ + h v₁, so a cloth at rest stays at rest.
+        let half_h2g = g * (0.5 * h * h);
+        self.support.iter_mut().for_each(|s| *s = Vec3::zeros());
+        for j in 0..self.contacts.len() {
+            let i = self.contacts.particle[j] as usize;
+            let (_, _, fnorm) = self.contacts.coefficients(j, model.lumped_mass[i]);
+            self.support[i] += self.contacts.normal[j] * fnorm;
+        }
+        let edges = &self.contacts.edges;
+        for j in 0..edges.len() {
+            let e = edges.spring[j] as usize;
+            let (a, b) = (model.stretch.a[e] as usize, model.stretch.b[e] as usize);
+            let t = edges.t[j];
+            let m = (1.0 - t) * model.lumped_mass[a] + t * model.lumped_mass[b];
+            let (_, _, fnorm) = contact::coefficients(m, edges.depth[j]);
+            self.support[a] += edges.normal[j] * (fnorm * (1.0 - t));
+            self.support[b] += edges.normal[j] * (fnorm * t);
+        }
+        for (d, s) in self.drift.iter_mut().zip(&self.support) {
+            *d = if *s == Vec3::zeros() {
+                half_h2g
+            } else {
+                Vec3::zeros()
+            };
+        }
         let drag = 0.5 * env.air.density * env.air.drag_coefficient;
         if drag > 0.0 {
-            self.area_normals(model, &state.positions);
+            self.area_normals(model, x0);
         }
-        for (i, &m) in model.lumped_mass.iter().enumerate() {
-            let d = self.pattern.diagonal[i] as usize;
-            self.values[d] += Block::identity() * m;
-            if drag > 0.0 {
-                let an = self.area_normal[i];
-                let area = an.norm();
-                if area > 0.0 {
-                    let n = an / area;
-                    let vn = state.velocities[i].dot(&n);
-                    let c = drag * area * vn.abs();
-                    self.values[d] += n * n.transpose() * (h * c);
-                    self.rhs[i] -= n * (h * c * vn);
+        self.velocity.copy_from_slice(v0);
+        let (mut iterations, mut newton) = (0, 0);
+        // Newton on M(v₁ − v₀) = h f(x₁) + h M g − h D v₁: the first iterate linearises f at x₀
+        // (Baraff–Witkin's one step); later ones at the current x₁, until the update moves no
+        // particle by more than `newton_tolerance` of the shortest edge.
+        loop {
+            let first = newton == 0;
+            if first {
+                self.assemble(model, x0);
+                // rhs = h (f + M g) − h (β + h) K v₀.
+                sparse::multiply(&self.pattern, &self.values, v0, &mut self.q);
+                self.rhs
+                    .par_iter_mut()
+                    .zip(&self.force)
+                    .zip(&self.q)
+                    .zip(&model.lumped_mass)
+                    .with_min_len(MIN_PAR_LEN)
+                    .for_each(|(((b, f), kv), &m)| *b = (f + g * m) * h - kv * (h * (beta + h)));
+            } else {
+                self.predict(model, x0, h);
+                let x1 = std::mem::take(&mut self.x1);
+                self.assemble(model, &x1);
+                self.x1 = x1;
+                // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀).
+                sparse::multiply(&self.pattern, &self.values, &self.velocity, &mut self.q);
+                self.rhs
+                    .par_iter_mut()
+                    .zip(&self.force)
+                    .zip(&self.q)
+                    .zip(&model.lumped_mass)
+                    .zip(self.velocity.par_iter().zip(v0))
+                    .with_min_len(MIN_PAR_LEN)
+                    .for_each(|((((b, f), kv), &m), (v1, v0))| {
+                        *b = (f + g * m) * h - kv * (h * beta) - (v1 - v0) * m
+                    });
+            }
+            // A = M + (h² + h β) K + h D_air, the air's drag linearised at v₀ (f = −D_air v).
+            let scale = h * h + h * beta;
+            self.values
+                .par_iter_mut()
+                .with_min_len(MIN_PAR_LEN)
+                .for_each(|b| *b *= scale);
+            for (i, &m) in model.lumped_mass.iter().enumerate() {
+                let d = self.pattern.diagonal[i] as usize;
+                self.values[d] += Block::identity() * m;
+                if drag > 0.0 {
+                    let an = self.area_normal[i];
+                    let area = an.norm();
+                    if area > 0.0 {
+                        let nrm = an / area;
+                        let c = drag * area * v0[i].dot(&nrm).abs();
+                        self.values[d] += nrm * nrm.transpose() * (h * c);
+                        self.rhs[i] -= nrm * (h * c * self.velocity[i].dot(&nrm));
+                    }
                 }
             }
-        }
-        let iterations = self.solve();
-        // Constraint impulses λ = n·(A Δv − b): friction and release of resting particles.
-        sparse::multiply(&self.pattern, &self.values, &self.dv, &mut self.q);
-        for i in 0..n {
-            if self.constraint[i] != RESTING {
-                self.released[i] = false;
-                continue;
-            }
-            let nrm = self.contact_normal[i];
-            let lambda = nrm.dot(&(self.q[i] - self.rhs[i]));
-            self.released[i] = lambda < 0.0;
-            if lambda > 0.0 {
-                let v = state.velocities[i] + self.dv[i];
-                let vt = v - nrm * nrm.dot(&v);
-                let (speed, stop) = (
-                    vt.norm(),
-                    self.contact_friction[i] * lambda / model.lumped_mass[i],
-                );
-                self.dv[i] -= if speed <= stop {
-                    vt
+            // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n, and friction
+            // f_t = −c_t v_t with c_t = μ k δ / max(|v_t₀|, v_stick).
+            for j in 0..self.contacts.len() {
+                let i = self.contacts.particle[j] as usize;
+                let nrm = self.contacts.normal[j];
+                let (k, c, fnorm) = self.contacts.coefficients(j, model.lumped_mass[i]);
+                let nn = nrm * nrm.transpose();
+                let d = self.pattern.diagonal[i] as usize;
+                self.values[d] += nn * (h * h * k + h * c);
+                let normal_rhs = if first {
+                    fnorm - (h * k + c) * nrm.dot(&v0[i])
                 } else {
-                    vt * (stop / speed)
+                    fnorm - k * nrm.dot(&(self.x1[i] - x0[i])) - c * nrm.dot(&self.velocity[i])
                 };
+                self.rhs[i] += nrm * (h * normal_rhs);
+                let tangent = Block::identity() - nn;
+                let vt0 = (tangent * v0[i]).norm();
+                let ct = self.contacts.friction[j] * fnorm / vt0.max(STICK_SPEED);
+                self.values[d] += tangent * (h * ct);
+                self.rhs[i] -= tangent * self.velocity[i] * (h * ct);
+            }
+            // Bending hysteresis: a friction moment M = HB l opposing each fold's rate θ̇ = Σ gᵢ·vᵢ,
+            // regularised like contact friction: f = −c g (g·v), c = M / max(|θ̇₀|, θ̇_stick).
+            for (i, s) in self.hinge_slots.iter().enumerate() {
+                let moment = model.hinges.hysteresis[i];
+                if moment <= 0.0 {
+                    continue;
+                }
+                let g = &self.hinge_grad[i];
+                let v = model.hinges.v[i].map(|j| j as usize);
+                let rate = |vel: &[Vec3]| (0..4).map(|a| g[a].dot(&vel[v[a]])).sum::<f64>();
+                let c = moment / rate(v0).abs().max(STICK_RATE);
+                let push = rate(&self.velocity) * h * c;
+                for a in 0..4 {
+                    self.rhs[v[a]] -= g[a] * push;
+                    let ga = g[a] * (h * c);
+                    for b in 0..4 {
+                        self.values[s[a * 4 + b] as usize] += ga * g[b].transpose();
+                    }
+                }
+            }
+            // Edge contacts: the same at a point x_p = (1 − t) x_a + t x_b of the edge, the
+            // force shared by its ends with weights w = (1 − t, t), the stiffness as w wᵀ ⊗ K.
+            let edges = &self.contacts.edges;
+            for j in 0..edges.len() {
+                let e = edges.spring[j] as usize;
+                let ends = [model.stretch.a[e] as usize, model.stretch.b[e] as usize];
+                let t = edges.t[j];
+                let w = [1.0 - t, t];
+                let point = |v: &[Vec3]| v[ends[0]] * w[0] + v[ends[1]] * w[1];
+                let m = w[0] * model.lumped_mass[ends[0]] + w[1] * model.lumped_mass[ends[1]];
+                let (k, c, fnorm) = contact::coefficients(m, edges.depth[j]);
+                let nrm = edges.normal[j];
+                let nn = nrm * nrm.transpose();
+                let tangent = Block::identity() - nn;
+                let (vp0, vp) = (point(v0), point(&self.velocity));
+                let normal_rhs = if first {
+                    fnorm - (h * k + c) * nrm.dot(&vp0)
+                } else {
+                    fnorm - k * nrm.dot(&(point(&self.x1) - point(x0))) - c * nrm.dot(&vp)
+                };
+                let ct = edges.friction[j] * fnorm / (tangent * vp0).norm().max(STICK_SPEED);
+                let block = nn * (h * h * k + h * c) + tangent * (h * ct);
+                let slots = self.spring_slots[e];
+                for (s, (p, q)) in slots.iter().zip([(0, 0), (0, 1), (1, 0), (1, 1)]) {
+                    self.values[*s as usize] += block * (w[p] * w[q]);
+                }
+                let f = nrm * (h * normal_rhs) - tangent * vp * (h * ct);
+                self.rhs[ends[0]] += f * w[0];
+                self.rhs[ends[1]] += f * w[1];
+            }
+            if !first {
+                // A correction: start it from zero.
+                self.dv.iter_mut().for_each(|d| *d = Vec3::zeros());
+            }
+            iterations += self.solve(&model.pinned);
+            newton += 1;
+            let mut largest = 0.0f64;
+            for (v, dv) in self.velocity.iter_mut().zip(&self.dv) {
+                *v += dv;
+                largest = largest.max(dv.norm_squared());
+            }
+            if newton >= self.newton_iterations
+                || largest.sqrt() * h <= self.newton_tolerance * model.shortest_edge
+            {
+                break;
             }
         }
-
-        let half_h2g = g * (0.5 * h * h);
-        self.previous.copy_from_slice(&state.positions);
-        state
-            .positions
+        // Warm start of the next substep: this substep's whole Δv.
+        self.dv
             .par_iter_mut()
-            .zip(state.velocities.par_iter_mut())
-            .zip(&self.dv)
-            .zip(&self.constraint)
+            .zip(&self.velocity)
+            .zip(v0)
             .with_min_len(MIN_PAR_LEN)
-            .for_each(|(((x, v), dv), &constraint)| match constraint {
-                FREE => {
-                    *v += dv;
-                    *x += *v * h - half_h2g;
-                }
-                // Held by its contact, a resting particle's gravity is carried by the surface.
-                RESTING => {
-                    *v += dv;
-                    *x += *v * h;
-                }
-                _ => {}
-            });
-        let contacts = resolve_contacts(
+            .for_each(|((dv, v1), v0)| *dv = v1 - v0);
+        self.previous.copy_from_slice(x0);
+        self.predict(model, x0, h);
+        state.positions.copy_from_slice(&self.x1);
+        for (i, v) in state.velocities.iter_mut().enumerate() {
+            if !model.pinned[i] {
+                *v = self.velocity[i];
+            }
+        }
+        let impacts = resolve_contacts(
             env.colliders,
             &self.previous,
             &mut state.positions,
@@ -401,8 +495,9 @@ impl Solver for ImplicitEuler {
         );
         StepStats {
             substeps: 1,
+            newton_iterations: newton,
             linear_iterations: iterations,
-            contacts,
+            contacts: self.contacts.len() + self.contacts.edges.len() + impacts,
         }
     }
 }

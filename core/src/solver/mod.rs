@@ -53,6 +53,7 @@ impl Air {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StepStats {
     pub substeps: usize,
+    pub newton_iterations: usize,
     pub linear_iterations: usize,
     pub contacts: usize,
 }
@@ -60,6 +61,7 @@ pub struct StepStats {
 impl std::ops::AddAssign for StepStats {
     fn add_assign(&mut self, o: Self) {
         self.substeps += o.substeps;
+        self.newton_iterations += o.newton_iterations;
         self.linear_iterations += o.linear_iterations;
         self.contacts += o.contacts;
     }
@@ -110,17 +112,24 @@ pub struct SolverSettings {
     pub substeps: usize,
     /// Relative residual at which the linear solve stops.
     pub tolerance: f64,
-    /// Most linear iterations per substep.
+    /// Most linear iterations per Newton iteration.
     pub max_iterations: usize,
+    /// Most Newton iterations per substep (implicit Euler).
+    pub newton_iterations: usize,
+    /// Newton stops once its update moves no particle by more than this fraction of the
+    /// shortest edge.
+    pub newton_tolerance: f64,
 }
 
 impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             method: Method::Implicit,
-            substeps: 4,
+            substeps: 12,
             tolerance: 1e-3,
             max_iterations: 200,
+            newton_iterations: 1,
+            newton_tolerance: 1e-3,
         }
     }
 }
@@ -132,6 +141,8 @@ impl SolverSettings {
                 model,
                 self.tolerance,
                 self.max_iterations,
+                self.newton_iterations,
+                self.newton_tolerance,
             )),
         }
     }

@@ -1,0 +1,211 @@
+//! Contact between cloth particles and colliders, the same for every solver: a stiff one-sided
+//! penalty spring inside the gap (thickness) with critical damping, and regularised Coulomb
+//! friction bounded by the penalty's normal force. Impacts that get through a whole substep are
+//! caught afterwards by `collider::resolve_contacts` (continuous, inelastic).
+//!
+//! Per particle in contact (depth δ = gap − d > 0, outward normal n, mass m):
+//!   f_n = k δ n − c (n·v) n,   k = m ω²,   c = 2 m ω   (ω = `CONTACT_FREQUENCY`),
+//!   f_t = −μ k δ v_t / max(|v_t|, `STICK_SPEED`).
+//! k scales with the particle's mass, so the contact sags the same (g/ω² = 2.5 µm under gravity)
+//! at every resolution, and a cloth resting on a surface feels its weight carried exactly.
+
+use crate::collider::Collider;
+use crate::model::ClothModel;
+use crate::Vec3;
+
+/// Angular frequency of the contact spring, rad/s (stiff next to cloth modes; implicit solvers
+/// take it in their stride, explicit ones need h < 2/ω).
+pub const CONTACT_FREQUENCY: f64 = 2000.0;
+/// Tangential speed below which friction acts as sticking: a stuck particle creeps at most this
+/// fast under a load above μ f_n (the regularisation of Coulomb's law), m/s.
+pub const STICK_SPEED: f64 = 1e-4;
+
+/// The contacts of one cloth at the start of a substep, as arrays over the touching particles
+/// and over the edges that touch between their ends (a sharp rim under a long edge).
+#[derive(Clone, Debug, Default)]
+pub struct Contacts {
+    pub particle: Vec<u32>,
+    pub normal: Vec<Vec3>,
+    /// Depth into the gap, m (> 0).
+    pub depth: Vec<f64>,
+    pub friction: Vec<f64>,
+    pub edges: EdgeContacts,
+    /// Scratch per particle for the collider at hand: signed distance (∞ when far) and normal.
+    distance: Vec<f64>,
+    distance_normal: Vec<Vec3>,
+    best: Vec<(f64, Vec3, f64)>,
+}
+
+/// Contacts at a point inside an edge: stretch spring `spring`, at `t` from its end a to b.
+#[derive(Clone, Debug, Default)]
+pub struct EdgeContacts {
+    pub spring: Vec<u32>,
+    pub t: Vec<f64>,
+    pub normal: Vec<Vec3>,
+    pub depth: Vec<f64>,
+    pub friction: Vec<f64>,
+}
+
+impl EdgeContacts {
+    pub fn len(&self) -> usize {
+        self.spring.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.spring.is_empty()
+    }
+
+    fn clear(&mut self) {
+        self.spring.clear();
+        self.t.clear();
+        self.normal.clear();
+        self.depth.clear();
+        self.friction.clear();
+    }
+}
+
+/// A lower bound of the distance from a convex shape along the segment a→b, from the distances
+/// and normals at its ends (the distance is convex along a line, so it lies above its tangents).
+fn segment_distance_bound(da: f64, db: f64, sa: f64, sb: f64) -> f64 {
+    // f₁(t) = da + sa t (tangent at a), f₂(t) = db − sb (1 − t) (tangent at b); min of max.
+    let mut bound = da.max(db - sb).min((da + sa).max(db));
+    if (sa - sb).abs() > 1e-12 {
+        let t = (db - sb - da) / (sa - sb);
+        if (0.0..=1.0).contains(&t) {
+            bound = bound.min(da + sa * t);
+        }
+    }
+    bound
+}
+
+/// Ends of an edge contact closer than this (as a fraction of the edge) are left to the
+/// particle's own contact.
+const EDGE_END: f64 = 0.02;
+
+impl Contacts {
+    pub fn len(&self) -> usize {
+        self.particle.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.particle.is_empty()
+    }
+
+    /// Finds every free particle within its gap (the cloth's thickness plus the collider's) of a
+    /// collider, keeping the deepest contact of each, and every stretch edge whose inside comes
+    /// within the gap deeper than its ends do (edges across a rim or corner).
+    pub fn find(&mut self, colliders: &[Collider], model: &ClothModel, x: &[Vec3]) {
+        self.particle.clear();
+        self.normal.clear();
+        self.depth.clear();
+        self.friction.clear();
+        self.edges.clear();
+        if colliders.is_empty() {
+            return;
+        }
+        let n = x.len();
+        self.distance.resize(n, f64::INFINITY);
+        self.distance_normal.resize(n, Vec3::zeros());
+        self.best.clear();
+        self.best.resize(n, (0.0, Vec3::zeros(), 0.0));
+        let material = &model.material;
+        let springs = &model.stretch;
+        let longest = springs.rest_length.iter().copied().fold(0.0, f64::max) * 1.5;
+        for c in colliders {
+            let gap = material.thickness + c.thickness;
+            let mu = c.friction.unwrap_or(material.friction);
+            let mut near_any = false;
+            for (i, p) in x.iter().enumerate() {
+                self.distance[i] = f64::INFINITY;
+                if model.pinned[i] || !c.may_touch(p, gap + longest) {
+                    continue;
+                }
+                let (d, nrm) = c.signed_distance(p);
+                self.distance[i] = d;
+                self.distance_normal[i] = nrm;
+                near_any = true;
+                if gap - d > self.best[i].0 {
+                    self.best[i] = (gap - d, nrm, mu);
+                }
+            }
+            if !near_any {
+                continue;
+            }
+            for e in 0..springs.len() {
+                let (a, b) = (springs.a[e] as usize, springs.b[e] as usize);
+                let (da, db) = (self.distance[a], self.distance[b]);
+                if !(da.is_finite() && db.is_finite()) {
+                    continue;
+                }
+                let ab = x[b] - x[a];
+                let bound = segment_distance_bound(
+                    da,
+                    db,
+                    self.distance_normal[a].dot(&ab),
+                    self.distance_normal[b].dot(&ab),
+                );
+                if bound >= gap {
+                    continue;
+                }
+                let Some((t, d, nrm)) = c.segment_contact(&x[a], &x[b], gap) else {
+                    continue;
+                };
+
+                // Only where the edge dips below what its two ends already hold.
+                if t > EDGE_END
+                    && t < 1.0 - EDGE_END
+                    && d < gap
+                    && d < (1.0 - t) * da + t * db - 1e-6
+                {
+                    self.edges.spring.push(e as u32);
+                    self.edges.t.push(t);
+                    self.edges.normal.push(nrm);
+                    self.edges.depth.push(gap - d);
+                    self.edges.friction.push(mu);
+                }
+            }
+        }
+        for (i, &(depth, nrm, mu)) in self.best.iter().enumerate() {
+            if depth > 0.0 {
+                self.particle.push(i as u32);
+                self.normal.push(nrm);
+                self.depth.push(depth);
+                self.friction.push(mu);
+            }
+        }
+    }
+
+    /// Spring stiffness k, damping c and normal force k δ of contact `j` for a particle of mass `m`.
+    #[inline]
+    pub fn coefficients(&self, j: usize, m: f64) -> (f64, f64, f64) {
+        coefficients(m, self.depth[j])
+    }
+}
+
+/// Spring stiffness k, damping c and normal force k δ of a contact of depth δ carrying mass `m`.
+#[inline]
+pub fn coefficients(m: f64, depth: f64) -> (f64, f64, f64) {
+    let k = m * CONTACT_FREQUENCY * CONTACT_FREQUENCY;
+    (k, 2.0 * m * CONTACT_FREQUENCY, k * depth)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bound_lies_below_the_distance_along_a_rim() {
+        // A box corner at the origin (faces x = 0 and y = 0, inside x < 0, y < 0); an edge from
+        // the top face (−0.05, 0.002) to the side face (0.002, −0.05) cuts the corner.
+        let (a, b) = (Vec3::new(-0.05, 0.002, 0.0), Vec3::new(0.002, -0.05, 0.0));
+        let ab = b - a;
+        let bound = segment_distance_bound(0.002, 0.002, Vec3::y().dot(&ab), Vec3::x().dot(&ab));
+        assert!(bound < -0.02, "{bound}");
+        // Flat: both ends on the top face, the edge along it.
+        let ab = Vec3::new(0.05, 0.0, 0.0);
+        assert_eq!(
+            segment_distance_bound(0.002, 0.002, 0.0, Vec3::y().dot(&ab)),
+            0.002
+        );
+    }
+}
