@@ -1,6 +1,7 @@
 //! Meshes from files into weft's one triangle mesh type, with a map back to the file's own
 //! vertex order (caches are written in that order) and errors that name the file and element.
 
+pub mod gltf;
 pub mod obj;
 
 use std::collections::{BTreeMap, HashMap};
@@ -42,7 +43,10 @@ pub enum ImportError {
     },
     #[error("{path}: {issue}")]
     Mesh { path: PathBuf, issue: MeshIssue },
-    #[error("{path}: unsupported mesh format (expected .obj)")]
+    /// A glTF problem, with where it is (`mesh 0 ("cloth"), primitive 1: …`).
+    #[error("{path}: {message}")]
+    Gltf { path: PathBuf, message: String },
+    #[error("{path}: unsupported mesh format (expected .obj, .gltf or .glb)")]
     Unsupported { path: PathBuf },
 }
 
@@ -55,6 +59,7 @@ pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
         .as_deref()
     {
         Some("obj") => obj::load(path),
+        Some("gltf") | Some("glb") => gltf::load(path),
         _ => Err(ImportError::Unsupported {
             path: path.to_path_buf(),
         }),
