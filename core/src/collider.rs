@@ -229,9 +229,9 @@ pub fn resolve_contacts(
 mod tests {
     use super::*;
 
-    #[test]
-    fn cylinder_distance_and_normal() {
-        let c = Collider::new(
+    /// The reference scene's tabletop: top face at y = 0.9, rim radius 0.9.
+    fn tabletop() -> Collider {
+        Collider::new(
             "top",
             ColliderShape::Cylinder {
                 radius: 0.9,
@@ -239,7 +239,12 @@ mod tests {
             },
             Vec3::new(0.0, 0.85, 0.0),
             Vec3::zeros(),
-        );
+        )
+    }
+
+    #[test]
+    fn cylinder_distance_and_normal() {
+        let c = tabletop();
         let (d, n) = c.signed_distance(&Vec3::new(0.1, 1.0, 0.2));
         assert!((d - 0.1).abs() < 1e-6 && (n - Vec3::y()).norm() < 1e-6);
         let (d, n) = c.signed_distance(&Vec3::new(0.0, 0.88, 0.0));
@@ -272,15 +277,7 @@ mod tests {
 
     #[test]
     fn an_edge_across_the_rim_touches_it_between_its_ends() {
-        let top = Collider::new(
-            "top",
-            ColliderShape::Cylinder {
-                radius: 0.9,
-                half_height: 0.05,
-            },
-            Vec3::new(0.0, 0.85, 0.0),
-            Vec3::zeros(),
-        );
+        let top = tabletop();
         let (a, b) = (Vec3::new(0.85, 0.902, 0.0), Vec3::new(0.902, 0.85, 0.0));
         let (t, d, n) = top.segment_contact(&a, &b, 0.002).unwrap();
         // The chord cuts the corner: its middle lies about 1.4 cm inside the rim.
