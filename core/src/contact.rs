@@ -110,7 +110,8 @@ impl Contacts {
         self.best.resize(n, (0.0, Vec3::zeros(), 0.0));
         let material = &model.material;
         let springs = &model.stretch;
-        let longest = springs.rest_length.iter().copied().fold(0.0, f64::max) * 1.5;
+        // An edge stretched by half still reaches this far from its ends.
+        let longest = model.longest_edge * 1.5;
         for c in colliders {
             let gap = material.thickness + c.thickness;
             let mu = c.friction.unwrap_or(material.friction);

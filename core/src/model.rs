@@ -97,6 +97,8 @@ pub struct ClothModel {
     pub bending_model: BendingModel,
     /// The shortest rest edge, m (the length scale for solver tolerances).
     pub shortest_edge: f64,
+    /// The longest rest edge, m (how far from a collider an edge can still reach it).
+    pub longest_edge: f64,
 }
 
 impl ClothModel {
@@ -208,8 +210,10 @@ impl ClothModel {
             .iter()
             .copied()
             .fold(f64::INFINITY, f64::min);
+        let longest_edge = stretch.rest_length.iter().copied().fold(0.0, f64::max);
         Ok(ClothModel {
             shortest_edge,
+            longest_edge,
             rest_positions: mesh.positions.clone(),
             triangles: mesh.triangles.clone(),
             lumped_mass,
