@@ -181,6 +181,45 @@ impl Contacts {
     pub fn coefficients(&self, j: usize, m: f64) -> (f64, f64, f64) {
         coefficients(m, self.depth[j])
     }
+
+    /// Adds the contact forces at velocities `v`, for a solver that takes them explicitly over a
+    /// step `h`: the penalty push (never a pull) and friction, limited to what stops the
+    /// tangential motion within the step rather than reversing it.
+    pub fn add_forces(&self, model: &ClothModel, v: &[Vec3], h: f64, f: &mut [Vec3]) {
+        let force = |m: f64, depth: f64, n: &Vec3, mu: f64, v: &Vec3| {
+            let (_, c, fnorm) = coefficients(m, depth);
+            let push = (fnorm - c * n.dot(v)).max(0.0);
+            let vt = v - n * n.dot(v);
+            let speed = vt.norm();
+            let friction = if speed > 0.0 {
+                -vt * ((mu * fnorm).min(m * speed / h) / speed)
+            } else {
+                Vec3::zeros()
+            };
+            n * push + friction
+        };
+        for j in 0..self.len() {
+            let i = self.particle[j] as usize;
+            f[i] += force(
+                model.lumped_mass[i],
+                self.depth[j],
+                &self.normal[j],
+                self.friction[j],
+                &v[i],
+            );
+        }
+        let e = &self.edges;
+        for j in 0..e.len() {
+            let s = e.spring[j] as usize;
+            let (a, b) = (model.stretch.a[s] as usize, model.stretch.b[s] as usize);
+            let t = e.t[j];
+            let m = (1.0 - t) * model.lumped_mass[a] + t * model.lumped_mass[b];
+            let vp = v[a] * (1.0 - t) + v[b] * t;
+            let fp = force(m, e.depth[j], &e.normal[j], e.friction[j], &vp);
+            f[a] += fp * (1.0 - t);
+            f[b] += fp * t;
+        }
+    }
 }
 
 /// Spring stiffness k, damping c and normal force k δ of a contact of depth δ carrying mass `m`.

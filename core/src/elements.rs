@@ -33,13 +33,7 @@ pub fn hinge(hs: &Hinges, i: usize, x: &[Vec3]) -> ([Vec3; 4], [Vec3; 4], f64) {
     let p = v.map(|j| x[j as usize]);
     let (theta, g) = hinge::angle_and_gradient(&p);
     let k = hs.stiffness[i];
-    let mut delta = theta - hs.rest_angle[i];
-    // Keep the difference on the short way round when a hinge folds past ±π.
-    if delta > std::f64::consts::PI {
-        delta -= 2.0 * std::f64::consts::PI;
-    } else if delta < -std::f64::consts::PI {
-        delta += 2.0 * std::f64::consts::PI;
-    }
+    let delta = hinge_excess(theta, hs.rest_angle[i]);
     (g.map(|gi| gi * (-k * delta)), g, k)
 }
 
@@ -47,15 +41,32 @@ pub fn hinge(hs: &Hinges, i: usize, x: &[Vec3]) -> ([Vec3; 4], [Vec3; 4], f64) {
 /// and the gradient for the Gauss–Newton stiffness K_ij = k ∇_iC ∇_jCᵀ.
 #[inline]
 pub fn shear(se: &ShearElements, t: usize, x: &[Vec3]) -> ([Vec3; 3], [Vec3; 3], f64) {
+    let (c, g) = shear_condition(se, t, x);
+    let k = se.stiffness[t];
+    (g.map(|gi| gi * (-k * c)), g, k)
+}
+
+/// The shear condition C = w_u·w_v of element `t` and its gradient ∇_i C.
+#[inline]
+pub fn shear_condition(se: &ShearElements, t: usize, x: &[Vec3]) -> (f64, [Vec3; 3]) {
     let v = se.v[t];
     let p = v.map(|j| x[j as usize]);
     let (du, dv) = (se.du[t], se.dv[t]);
     let wu = p[0] * du[0] + p[1] * du[1] + p[2] * du[2];
     let wv = p[0] * dv[0] + p[1] * dv[1] + p[2] * dv[2];
-    let c = wu.dot(&wv);
-    let k = se.stiffness[t];
-    let g = [0, 1, 2].map(|i| wv * du[i] + wu * dv[i]);
-    (g.map(|gi| gi * (-k * c)), g, k)
+    (wu.dot(&wv), [0, 1, 2].map(|i| wv * du[i] + wu * dv[i]))
+}
+
+/// A hinge's angle away from its rest angle, the short way round (−π, π].
+#[inline]
+pub fn hinge_excess(theta: f64, rest: f64) -> f64 {
+    let mut delta = theta - rest;
+    if delta > std::f64::consts::PI {
+        delta -= 2.0 * std::f64::consts::PI;
+    } else if delta < -std::f64::consts::PI {
+        delta += 2.0 * std::f64::consts::PI;
+    }
+    delta
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 pub mod collider;
 pub mod contact;
 pub mod elements;
+pub mod forces;
 pub mod hinge;
 pub mod material;
 pub mod mesh;

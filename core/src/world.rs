@@ -134,10 +134,22 @@ impl World {
             };
             if let Some(cause) = cause {
                 let remedy = match self.settings.method {
+                    Method::Explicit => {
+                        let stable = crate::solver::explicit::stable_step(&cloth.model);
+                        let needed = (frame_time / stable).ceil() as usize;
+                        format!(
+                            "explicit Euler is stable only below h = {stable:.2e} s here: raise [solver] substeps to at least {needed}, or switch to method = \"implicit\" or \"vbd\""
+                        )
+                    }
                     Method::Implicit => format!(
                         "raise [solver] substeps to {} (or max_iterations above {}), or check pins and colliders for a cloth caught between them",
                         substeps * 2,
                         self.settings.max_iterations
+                    ),
+                    Method::Xpbd | Method::Vbd => format!(
+                        "raise [solver] substeps to {} or iterations above {}",
+                        substeps * 2,
+                        self.settings.iterations
                     ),
                 };
                 return Err(Unstable {

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use super::{Environment, Solver, StepStats};
 use crate::collider::resolve_contacts;
 use crate::contact::{self, Contacts, STICK_SPEED};
-use crate::elements;
+use crate::{elements, forces};
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, MIN_PAR_LEN};
 use crate::state::ClothState;
@@ -136,18 +136,6 @@ impl ImplicitEuler {
             contacts: Contacts::default(),
             hinge_grad: vec![[Vec3::zeros(); 4]; model.hinges.v.len()],
             area_normal: zeros(),
-        }
-    }
-
-    /// Each particle's normal scaled by one third of its triangles' area.
-    fn area_normals(&mut self, model: &ClothModel, x: &[Vec3]) {
-        self.area_normal.iter_mut().for_each(|a| *a = Vec3::zeros());
-        for t in &model.triangles {
-            let [a, b, c] = t.map(|i| x[i as usize]);
-            let share = (b - a).cross(&(c - a)) / 6.0;
-            for &i in t {
-                self.area_normal[i as usize] += share;
-            }
         }
     }
 
@@ -321,9 +309,9 @@ impl Solver for ImplicitEuler {
                 Vec3::zeros()
             };
         }
-        let drag = 0.5 * env.air.density * env.air.drag_coefficient;
-        if drag > 0.0 {
-            self.area_normals(model, x0);
+        let air = env.air.density > 0.0;
+        if air {
+            forces::area_normals(model, x0, &mut self.area_normal);
         }
         self.velocity.copy_from_slice(v0);
         let (mut iterations, mut newton) = (0, 0);
@@ -370,15 +358,10 @@ impl Solver for ImplicitEuler {
             for (i, &m) in model.lumped_mass.iter().enumerate() {
                 let d = self.pattern.diagonal[i] as usize;
                 self.values[d] += Block::identity() * m;
-                if drag > 0.0 {
-                    let an = self.area_normal[i];
-                    let area = an.norm();
-                    if area > 0.0 {
-                        let nrm = an / area;
-                        let c = drag * area * v0[i].dot(&nrm).abs();
-                        self.values[d] += nrm * nrm.transpose() * (h * c);
-                        self.rhs[i] -= nrm * (h * c * self.velocity[i].dot(&nrm));
-                    }
+                if air {
+                    let (c, nrm) = forces::drag(&env.air, &self.area_normal[i], &v0[i]);
+                    self.values[d] += nrm * nrm.transpose() * (h * c);
+                    self.rhs[i] -= nrm * (h * c * self.velocity[i].dot(&nrm));
                 }
             }
             // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n, and friction

@@ -1,9 +1,15 @@
 //! Solvers advance a `ClothState` by one substep. They own only scratch buffers, so any solver
 //! runs any model, and the same model can be charted against several solvers.
 
+pub mod explicit;
 mod implicit;
+pub mod vbd;
+mod xpbd;
 
+pub use explicit::ExplicitEuler;
 pub use implicit::ImplicitEuler;
+pub use vbd::VertexBlockDescent;
+pub use xpbd::Xpbd;
 
 use serde::{Deserialize, Serialize};
 
@@ -84,17 +90,31 @@ pub trait Solver: Send {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// Backward Euler, one Newton step per substep, filtered preconditioned conjugate gradients.
+    /// Symplectic Euler: cheapest per substep, stable only below `explicit::stable_step`.
+    Explicit,
+    /// Backward Euler, Newton step(s) per substep, filtered preconditioned conjugate gradients.
     #[default]
     Implicit,
+    /// Extended position-based dynamics, `iterations` Gauss–Seidel sweeps per substep.
+    Xpbd,
+    /// Vertex block descent, `iterations` coloured sweeps of per-vertex Newton steps per substep.
+    Vbd,
 }
 
 impl Method {
-    pub const ALL: [Method; 1] = [Method::Implicit];
+    pub const ALL: [Method; 4] = [
+        Method::Explicit,
+        Method::Implicit,
+        Method::Xpbd,
+        Method::Vbd,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
+            Method::Explicit => "explicit",
             Method::Implicit => "implicit",
+            Method::Xpbd => "xpbd",
+            Method::Vbd => "vbd",
         }
     }
 
@@ -116,6 +136,8 @@ pub struct SolverSettings {
     pub max_iterations: usize,
     /// Most Newton iterations per substep (implicit Euler).
     pub newton_iterations: usize,
+    /// Sweeps per substep (xpbd, vbd).
+    pub iterations: usize,
     /// Newton stops once its update moves no particle by more than this fraction of the
     /// shortest edge.
     pub newton_tolerance: f64,
@@ -130,6 +152,7 @@ impl Default for SolverSettings {
             max_iterations: 200,
             newton_iterations: 1,
             newton_tolerance: 1e-3,
+            iterations: 10,
         }
     }
 }
@@ -137,6 +160,9 @@ impl Default for SolverSettings {
 impl SolverSettings {
     pub fn build(&self, model: &ClothModel) -> Box<dyn Solver> {
         match self.method {
+            Method::Explicit => Box::new(ExplicitEuler::new(model)),
+            Method::Xpbd => Box::new(Xpbd::new(model, self.iterations)),
+            Method::Vbd => Box::new(VertexBlockDescent::new(model, self.iterations)),
             Method::Implicit => Box::new(ImplicitEuler::new(
                 model,
                 self.tolerance,

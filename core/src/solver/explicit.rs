@@ -1,0 +1,106 @@
+//! Symplectic (semi-implicit) Euler: v₁ = v₀ + h M⁻¹ f(x₀, v₀), x₁ = x₀ + h v₁.
+//!
+//! The cheap baseline: one force evaluation per substep and no linear solve, but only
+//! conditionally stable. An undamped spring of frequency ω is stable for h < 2/ω, so the stiffest
+//! element (a short stretch spring, ω² ≈ 4k/m, or the contact spring) sets the substep; damping
+//! lowers the bound further. `stable_step` estimates it for a model.
+
+use super::{Environment, Solver, StepStats};
+use crate::collider::resolve_contacts;
+use crate::contact::{Contacts, CONTACT_FREQUENCY};
+use crate::forces;
+use crate::model::ClothModel;
+use crate::state::ClothState;
+use crate::Vec3;
+
+pub struct ExplicitEuler {
+    force: Vec<Vec3>,
+    area_normal: Vec<Vec3>,
+    previous: Vec<Vec3>,
+    contacts: Contacts,
+}
+
+impl ExplicitEuler {
+    pub fn new(model: &ClothModel) -> Self {
+        let n = model.particle_count();
+        ExplicitEuler {
+            force: vec![Vec3::zeros(); n],
+            area_normal: vec![Vec3::zeros(); n],
+            previous: vec![Vec3::zeros(); n],
+            contacts: Contacts::default(),
+        }
+    }
+}
+
+/// The largest stable substep of symplectic Euler for `model`, s: 2/ω_max with ω_max from
+/// Gershgorin's bound on M⁻¹K (each particle: Σ over its springs of 2 k / m), bounded by the
+/// contact spring's 2/ω_c. Damping (β) lowers it: h < 2/ω · (√(1 + ζ²) − ζ) with ζ = β ω / 2.
+pub fn stable_step(model: &ClothModel) -> f64 {
+    let mut row = vec![0.0f64; model.particle_count()];
+    for springs in [&model.stretch, &model.bend_springs] {
+        for i in 0..springs.len() {
+            row[springs.a[i] as usize] += 2.0 * springs.stiffness[i];
+            row[springs.b[i] as usize] += 2.0 * springs.stiffness[i];
+        }
+    }
+    let omega = row
+        .iter()
+        .zip(&model.lumped_mass)
+        .map(|(k, m)| (k / m).sqrt())
+        .fold(CONTACT_FREQUENCY, f64::max);
+    let zeta = model.material.damping * omega / 2.0;
+    2.0 / omega * ((1.0 + zeta * zeta).sqrt() - zeta)
+}
+
+impl Solver for ExplicitEuler {
+    fn name(&self) -> &'static str {
+        "explicit"
+    }
+
+    fn step(
+        &mut self,
+        model: &ClothModel,
+        state: &mut ClothState,
+        env: &Environment,
+        h: f64,
+    ) -> StepStats {
+        let (x, v) = (&mut state.positions, &mut state.velocities);
+        self.contacts.find(env.colliders, model, x);
+        for (f, m) in self.force.iter_mut().zip(&model.lumped_mass) {
+            *f = env.gravity * *m;
+        }
+        forces::elastic(model, x, v, &mut self.force);
+        if env.air.density > 0.0 {
+            forces::area_normals(model, x, &mut self.area_normal);
+            for i in 0..x.len() {
+                let (c, n) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
+                // Drag may at most stop the normal motion within the step.
+                let c = c.min(model.lumped_mass[i] / h);
+                self.force[i] -= n * (c * v[i].dot(&n));
+            }
+        }
+        self.contacts.add_forces(model, v, h, &mut self.force);
+        self.previous.copy_from_slice(x);
+        for i in 0..x.len() {
+            if !model.pinned[i] {
+                v[i] += self.force[i] * (h / model.lumped_mass[i]);
+                x[i] += v[i] * h;
+            }
+        }
+        let impacts = resolve_contacts(
+            env.colliders,
+            &self.previous,
+            x,
+            v,
+            &model.pinned,
+            model.material.thickness,
+            model.material.friction,
+        );
+        StepStats {
+            substeps: 1,
+            newton_iterations: 0,
+            linear_iterations: 0,
+            contacts: self.contacts.len() + self.contacts.edges.len() + impacts,
+        }
+    }
+}

@@ -1,0 +1,351 @@
+//! Vertex Block Descent (Chen, Macklin et al. 2024): backward Euler as the minimisation of the
+//! incremental potential G(x) = Σ m/(2h²) |x − y|² + E(x), y = x₀ + h v₀ + h² g, by block
+//! coordinate descent: each vertex in turn takes one 3×3 Newton step on G with the others held,
+//!
+//!   Δxᵢ = Hᵢ⁻¹ fᵢ,   fᵢ = −(mᵢ/h²)(xᵢ − yᵢ) − ∂E/∂xᵢ,   Hᵢ = mᵢ/h² I + ∂²E/∂xᵢ²,
+//!
+//! over the elements around the vertex (springs, hinges, shear, contact). Vertices are coloured
+//! so that no two of one colour share an element; a colour is updated in parallel. Damping is
+//! Rayleigh (f = −(β/h) Hₑ (x − x₀)), friction the lagged IPC form (bounded by the normal force at
+//! the start of the substep), both the same physics as the other solvers.
+
+use rayon::prelude::*;
+
+use super::{Environment, Solver, StepStats};
+use crate::collider::resolve_contacts;
+use crate::contact::{self, Contacts, STICK_SPEED};
+use crate::elements;
+use crate::forces;
+use crate::model::ClothModel;
+use crate::sparse::{Block, MIN_PAR_LEN};
+use crate::state::ClothState;
+use crate::Vec3;
+
+/// Fold rate below which bending hysteresis acts as sticking, rad/s (as in the implicit solver).
+const STICK_RATE: f64 = 1e-2;
+
+/// The elements around one vertex, as (element, the vertex's place in it).
+#[derive(Clone, Debug, Default)]
+struct Around {
+    start: Vec<u32>,
+    items: Vec<(u32, u8)>,
+}
+
+impl Around {
+    fn build(n: usize, elements: impl Iterator<Item = Vec<u32>>) -> Self {
+        let mut lists: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
+        for (e, vs) in elements.enumerate() {
+            for (k, &v) in vs.iter().enumerate() {
+                lists[v as usize].push((e as u32, k as u8));
+            }
+        }
+        let mut a = Around::default();
+        a.start.push(0);
+        for l in lists {
+            a.items.extend(l);
+            a.start.push(a.items.len() as u32);
+        }
+        a
+    }
+
+    fn of(&self, i: usize) -> &[(u32, u8)] {
+        &self.items[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+}
+
+/// Greedy colouring: vertices that share an element get different colours.
+pub fn colour_vertices(model: &ClothModel) -> Vec<Vec<u32>> {
+    let n = model.particle_count();
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+    let mut link = |vs: &[u32]| {
+        for &a in vs {
+            for &b in vs {
+                if a != b {
+                    neighbours[a as usize].push(b);
+                }
+            }
+        }
+    };
+    for s in [&model.stretch, &model.bend_springs] {
+        for i in 0..s.len() {
+            link(&[s.a[i], s.b[i]]);
+        }
+    }
+    model.hinges.v.iter().for_each(|v| link(v));
+    model.shear.v.iter().for_each(|v| link(v));
+    let mut colour = vec![u32::MAX; n];
+    let mut colours: Vec<Vec<u32>> = Vec::new();
+    let mut taken = Vec::new();
+    for i in 0..n {
+        taken.clear();
+        taken.extend(neighbours[i].iter().map(|&j| colour[j as usize]));
+        let c = (0..).find(|c| !taken.contains(c)).unwrap();
+        colour[i] = c;
+        if c as usize == colours.len() {
+            colours.push(Vec::new());
+        }
+        colours[c as usize].push(i as u32);
+    }
+    colours
+}
+
+pub struct VertexBlockDescent {
+    iterations: usize,
+    colours: Vec<Vec<u32>>,
+    springs: Around,
+    bend_springs: Around,
+    hinges: Around,
+    shear: Around,
+    inertia_target: Vec<Vec3>,
+    previous: Vec<Vec3>,
+    area_normal: Vec<Vec3>,
+    /// Air drag coefficient and normal per particle, from v₀.
+    drag: Vec<(f64, Vec3)>,
+    /// Fold rate of each hinge at the start of the substep (for hysteresis), rad/s.
+    hinge_rate: Vec<f64>,
+    /// Edge-contact force and Hessian gathered per particle for the colour at hand.
+    extra_force: Vec<Vec3>,
+    extra_hessian: Vec<Block>,
+    contact_of: Vec<u32>,
+    update: Vec<Vec3>,
+    /// The iterate x.
+    current: Vec<Vec3>,
+    /// Whether `extra_*` hold edge contacts from an earlier pass.
+    extra_dirty: bool,
+    contacts: Contacts,
+}
+
+const NO_CONTACT: u32 = u32::MAX;
+
+impl VertexBlockDescent {
+    pub fn new(model: &ClothModel, iterations: usize) -> Self {
+        let n = model.particle_count();
+        let pairs = |s: &crate::model::Springs| -> Vec<Vec<u32>> {
+            (0..s.len()).map(|i| vec![s.a[i], s.b[i]]).collect()
+        };
+        VertexBlockDescent {
+            iterations: iterations.max(1),
+            colours: colour_vertices(model),
+            springs: Around::build(n, pairs(&model.stretch).into_iter()),
+            bend_springs: Around::build(n, pairs(&model.bend_springs).into_iter()),
+            hinges: Around::build(n, model.hinges.v.iter().map(|v| v.to_vec())),
+            shear: Around::build(n, model.shear.v.iter().map(|v| v.to_vec())),
+            inertia_target: vec![Vec3::zeros(); n],
+            previous: vec![Vec3::zeros(); n],
+            area_normal: vec![Vec3::zeros(); n],
+            drag: vec![(0.0, Vec3::zeros()); n],
+            hinge_rate: vec![0.0; model.hinges.v.len()],
+            extra_force: vec![Vec3::zeros(); n],
+            extra_hessian: vec![Block::zeros(); n],
+            contact_of: vec![NO_CONTACT; n],
+            update: vec![Vec3::zeros(); n],
+            current: vec![Vec3::zeros(); n],
+            extra_dirty: false,
+            contacts: Contacts::default(),
+        }
+    }
+
+    /// Force and Hessian block of vertex `i` at positions `x` (its Newton step is H⁻¹ f).
+    fn local_system(&self, model: &ClothModel, i: usize, x: &[Vec3], h: f64) -> (Vec3, Block) {
+        let m = model.lumped_mass[i];
+        let x0 = &self.previous;
+        let beta_h = model.material.damping / h;
+        let mut f = -(x[i] - self.inertia_target[i]) * (m / (h * h));
+        let mut hess = Block::identity() * (m / (h * h));
+        for (springs, around) in [
+            (&model.stretch, &self.springs),
+            (&model.bend_springs, &self.bend_springs),
+        ] {
+            for &(e, end) in around.of(i) {
+                let e = e as usize;
+                let (fa, ke) = elements::spring(springs, e, x);
+                let (a, b) = (springs.a[e] as usize, springs.b[e] as usize);
+                // Rayleigh damping of the element: −(β/h) Kₑ (Δx_a − Δx_b) on a.
+                let damp = ke * ((x[a] - x0[a]) - (x[b] - x0[b])) * beta_h;
+                f += if end == 0 { fa - damp } else { -fa + damp };
+                hess += ke * (1.0 + beta_h);
+            }
+        }
+        for &(e, k) in self.hinges.of(i) {
+            let e = e as usize;
+            let (fh, g, kh) = elements::hinge(&model.hinges, e, x);
+            let vs = model.hinges.v[e];
+            let moved: f64 = (0..4)
+                .map(|a| g[a].dot(&(x[vs[a] as usize] - x0[vs[a] as usize])))
+                .sum();
+            // Hysteresis as a regularised friction on the fold rate, lagged like contact friction.
+            let c = model.hinges.hysteresis[e] / self.hinge_rate[e].abs().max(STICK_RATE);
+            let k = k as usize;
+            f += fh[k] - g[k] * (moved * (kh * beta_h + c / h));
+            hess += g[k] * g[k].transpose() * (kh * (1.0 + beta_h) + c / h);
+        }
+        for &(e, k) in self.shear.of(i) {
+            let e = e as usize;
+            let (fs, g, ks) = elements::shear(&model.shear, e, x);
+            let vs = model.shear.v[e];
+            let moved: f64 = (0..3)
+                .map(|a| g[a].dot(&(x[vs[a] as usize] - x0[vs[a] as usize])))
+                .sum();
+            let k = k as usize;
+            f += fs[k] - g[k] * (moved * ks * beta_h);
+            hess += g[k] * g[k].transpose() * (ks * (1.0 + beta_h));
+        }
+        let (c, n) = self.drag[i];
+        if c > 0.0 {
+            f -= n * (c / h * n.dot(&(x[i] - x0[i])));
+            hess += n * n.transpose() * (c / h);
+        }
+        let j = self.contact_of[i];
+        if j != NO_CONTACT {
+            let j = j as usize;
+            let (df, dh) = contact_at(
+                m,
+                self.contacts.depth[j],
+                &self.contacts.normal[j],
+                self.contacts.friction[j],
+                &(x[i] - x0[i]),
+                h,
+            );
+            f += df;
+            hess += dh;
+        }
+        (f + self.extra_force[i], hess + self.extra_hessian[i])
+    }
+}
+
+/// Contact of depth δ₀ (at x₀) for a point of mass `m` displaced by `u` in the substep: the
+/// penalty spring along n (one-sided), its damping, and lagged friction f_t = −μ k δ₀ u_t / max(|u_t|, h v_stick).
+fn contact_at(m: f64, depth: f64, n: &Vec3, mu: f64, u: &Vec3, h: f64) -> (Vec3, Block) {
+    let (k, c, fnorm) = contact::coefficients(m, depth);
+    let nn = n * n.transpose();
+    let un = n.dot(u);
+    let mut f = Vec3::zeros();
+    let mut hess = Block::zeros();
+    if depth - un > 0.0 {
+        f += n * (k * (depth - un) - c / h * un);
+        hess += nn * (k + c / h);
+    }
+    let ut = u - n * un;
+    let ct = mu * fnorm / ut.norm().max(STICK_SPEED * h);
+    f -= ut * ct;
+    hess += (Block::identity() - nn) * ct;
+    (f, hess)
+}
+
+impl Solver for VertexBlockDescent {
+    fn name(&self) -> &'static str {
+        "vbd"
+    }
+
+    fn step(
+        &mut self,
+        model: &ClothModel,
+        state: &mut ClothState,
+        env: &Environment,
+        h: f64,
+    ) -> StepStats {
+        let n = model.particle_count();
+        self.previous.copy_from_slice(&state.positions);
+        self.contacts.find(env.colliders, model, &state.positions);
+        self.contact_of.iter_mut().for_each(|c| *c = NO_CONTACT);
+        for (j, &i) in self.contacts.particle.iter().enumerate() {
+            self.contact_of[i as usize] = j as u32;
+        }
+        let (x0, v0) = (&state.positions, &state.velocities);
+        for i in 0..n {
+            self.inertia_target[i] = if model.pinned[i] {
+                x0[i]
+            } else {
+                x0[i] + v0[i] * h + env.gravity * (h * h)
+            };
+        }
+        if env.air.density > 0.0 {
+            forces::area_normals(model, x0, &mut self.area_normal);
+            for i in 0..n {
+                self.drag[i] = forces::drag(&env.air, &self.area_normal[i], &v0[i]);
+            }
+        }
+        for (e, rate) in self.hinge_rate.iter_mut().enumerate() {
+            let (_, g, _) = elements::hinge(&model.hinges, e, x0);
+            let vs = model.hinges.v[e];
+            *rate = (0..4).map(|a| g[a].dot(&v0[vs[a] as usize])).sum();
+        }
+        // Start from the inertial prediction: exact for free fall.
+        let mut x = std::mem::take(&mut self.current);
+        x.copy_from_slice(&self.inertia_target);
+        let mut update = std::mem::take(&mut self.update);
+        for _ in 0..self.iterations {
+            for colour in 0..self.colours.len() {
+                self.gather_edge_contacts(model, &x, h);
+                let members = &self.colours[colour];
+                let out = &mut update[..members.len()];
+                out.par_iter_mut()
+                    .zip(members.par_iter())
+                    .with_min_len(MIN_PAR_LEN / 4)
+                    .for_each(|(d, &i)| {
+                        let i = i as usize;
+                        *d = if model.pinned[i] {
+                            Vec3::zeros()
+                        } else {
+                            let (f, hess) = self.local_system(model, i, &x, h);
+                            hess.try_inverse().map(|inv| inv * f).unwrap_or_default()
+                        };
+                    });
+                for (&i, d) in members.iter().zip(out.iter()) {
+                    x[i as usize] += d;
+                }
+            }
+        }
+        for i in 0..n {
+            if !model.pinned[i] {
+                state.velocities[i] = (x[i] - self.previous[i]) / h;
+                state.positions[i] = x[i];
+            }
+        }
+        self.current = x;
+        self.update = update;
+        let impacts = resolve_contacts(
+            env.colliders,
+            &self.previous,
+            &mut state.positions,
+            &mut state.velocities,
+            &model.pinned,
+            model.material.thickness,
+            model.material.friction,
+        );
+        StepStats {
+            substeps: 1,
+            newton_iterations: self.iterations,
+            linear_iterations: 0,
+            contacts: self.contacts.len() + self.contacts.edges.len() + impacts,
+        }
+    }
+}
+
+impl VertexBlockDescent {
+    /// Each edge contact's force and Hessian on its two ends at the current positions, with the
+    /// other end held (the block-descent view of a contact inside an edge).
+    fn gather_edge_contacts(&mut self, model: &ClothModel, x: &[Vec3], h: f64) {
+        let e = &self.contacts.edges;
+        if e.is_empty() && !self.extra_dirty {
+            return;
+        }
+        self.extra_force.iter_mut().for_each(|f| *f = Vec3::zeros());
+        self.extra_hessian.iter_mut().for_each(|b| *b = Block::zeros());
+        self.extra_dirty = !e.is_empty();
+        for j in 0..e.len() {
+            let s = e.spring[j] as usize;
+            let ends = [model.stretch.a[s] as usize, model.stretch.b[s] as usize];
+            let t = e.t[j];
+            let w = [1.0 - t, t];
+            let m = w[0] * model.lumped_mass[ends[0]] + w[1] * model.lumped_mass[ends[1]];
+            let u = (x[ends[0]] - self.previous[ends[0]]) * w[0]
+                + (x[ends[1]] - self.previous[ends[1]]) * w[1];
+            let (f, hess) = contact_at(m, e.depth[j], &e.normal[j], e.friction[j], &u, h);
+            for k in 0..2 {
+                self.extra_force[ends[k]] += f * w[k];
+                self.extra_hessian[ends[k]] += hess * (w[k] * w[k]);
+            }
+        }
+    }
+}
