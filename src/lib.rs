@@ -5,6 +5,7 @@
 pub mod bake;
 pub mod bench;
 pub mod demo;
+pub mod references;
 pub mod scene;
 
 pub use weft_core as core;

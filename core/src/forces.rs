@@ -50,17 +50,15 @@ pub fn area_normals(model: &ClothModel, x: &[Vec3], out: &mut [Vec3]) {
     }
 }
 
-/// The still-air drag coefficient of particle `i`: f = −c (v·n) n with c = ½ ρ C_d A |v·n|.
+/// The air's drag coefficient on a particle: f = −c (v·n) n with c = (½ ρ C_d |v·n| + η) A.
 /// Returns (c, n); c = 0 in vacuum.
 #[inline]
 pub fn drag(air: &Air, area_normal: &Vec3, v: &Vec3) -> (f64, Vec3) {
     let area = area_normal.norm();
-    if air.density <= 0.0 || area == 0.0 {
+    if !air.acts() || area == 0.0 {
         return (0.0, Vec3::zeros());
     }
     let n = area_normal / area;
-    (
-        0.5 * air.density * air.drag_coefficient * area * v.dot(&n).abs(),
-        n,
-    )
+    let c = (0.5 * air.density * air.drag_coefficient * v.dot(&n).abs() + air.viscosity) * area;
+    (c, n)
 }

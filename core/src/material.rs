@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 pub struct Material {
     /// Areal density, kg/m².
     pub density: f64,
-    /// In-plane stretch stiffness (plane modulus × thickness), N/m.
+    /// Stretch stiffness of a strip pulled along its length with free sides (what a fabric
+    /// tensile test measures: force per width per strain), N/m.
     pub stretch: f64,
     /// In-plane shear stiffness, N/m.
     pub shear: f64,

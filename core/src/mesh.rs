@@ -182,25 +182,37 @@ impl TriMesh {
 /// `(n+1)²` vertices in row-major order (x fastest), each quad split along the same diagonal.
 /// UVs run 0..1 along x and z, so warp is +X and weft is +Z.
 pub fn grid(size: f64, n: usize, y: f64) -> TriMesh {
-    assert!(n >= 1, "a grid needs at least one subdivision");
-    let step = size / n as f64;
     let half = size / 2.0;
-    let mut positions = Vec::with_capacity((n + 1) * (n + 1));
-    let mut uvs = Vec::with_capacity((n + 1) * (n + 1));
-    for j in 0..=n {
-        for i in 0..=n {
-            positions.push(Vec3::new(
-                -half + i as f64 * step,
-                y,
-                -half + j as f64 * step,
-            ));
-            uvs.push([i as f64 / n as f64, j as f64 / n as f64]);
+    let mut m = sheet(n, n, |u, v| {
+        Vec3::new(-half + u * size, y, -half + v * size)
+    });
+    let edge = m.groups["edge_u0"].clone();
+    m.groups.insert("edge_x0".to_string(), edge);
+    m
+}
+
+/// A sheet of `nu × nv` quads, each split along the same diagonal, with vertex (i, j) at
+/// `place(i/nu, j/nv)` in row-major order (u fastest) and UV (u, v). Triangles wind
+/// counter-clockwise in (u, v), so a sheet placed with u along +X and v along +Z faces +Y.
+/// Groups: `corners`, `edge_u0` and `edge_u1` (the columns at u = 0 and u = 1).
+pub fn sheet(nu: usize, nv: usize, place: impl Fn(f64, f64) -> Vec3) -> TriMesh {
+    assert!(
+        nu >= 1 && nv >= 1,
+        "a sheet needs at least one subdivision each way"
+    );
+    let mut positions = Vec::with_capacity((nu + 1) * (nv + 1));
+    let mut uvs = Vec::with_capacity((nu + 1) * (nv + 1));
+    for j in 0..=nv {
+        for i in 0..=nu {
+            let (u, v) = (i as f64 / nu as f64, j as f64 / nv as f64);
+            positions.push(place(u, v));
+            uvs.push([u, v]);
         }
     }
-    let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
-    let mut triangles = Vec::with_capacity(2 * n * n);
-    for j in 0..n {
-        for i in 0..n {
+    let id = |i: usize, j: usize| (j * (nu + 1) + i) as u32;
+    let mut triangles = Vec::with_capacity(2 * nu * nv);
+    for j in 0..nv {
+        for i in 0..nu {
             // Counter-clockwise seen from +Y, so normals point up.
             triangles.push([id(i, j), id(i, j + 1), id(i + 1, j + 1)]);
             triangles.push([id(i, j), id(i + 1, j + 1), id(i + 1, j)]);
@@ -209,9 +221,10 @@ pub fn grid(size: f64, n: usize, y: f64) -> TriMesh {
     let mut groups = BTreeMap::new();
     groups.insert(
         "corners".to_string(),
-        vec![id(0, 0), id(n, 0), id(0, n), id(n, n)],
+        vec![id(0, 0), id(nu, 0), id(0, nv), id(nu, nv)],
     );
-    groups.insert("edge_x0".to_string(), (0..=n).map(|j| id(0, j)).collect());
+    groups.insert("edge_u0".to_string(), (0..=nv).map(|j| id(0, j)).collect());
+    groups.insert("edge_u1".to_string(), (0..=nv).map(|j| id(nu, j)).collect());
     TriMesh {
         positions,
         triangles,

@@ -103,8 +103,9 @@ pub struct ClothModel {
 
 impl ClothModel {
     /// Builds the model. Constants (with `A_e` the rest areas next to an element, `l` its rest length):
-    /// - stretch spring per edge: `k = (8/9) Y (A₁ + A₂) / l²`, which gives an equilateral mesh the
-    ///   plane stiffness `C₁₁₁₁ = Y` exactly and any mesh that value averaged over directions;
+    /// - stretch spring per edge: `k = E (A₁ + A₂) / l²`, which gives an equilateral mesh the
+    ///   uniaxial (strip-test) stiffness E exactly, with Poisson's ratio 1/3 (plane stiffness
+    ///   C₁₁₁₁ = 9E/8), and any mesh that value averaged over directions;
     /// - hinge per interior edge: `k = 2 B l² / (A₁ + A₂)`, so that ½ k θ² sums to ∫ ½ B κ² dA
     ///   (exact on equilateral meshes, direction-averaged on others);
     /// - shear element per triangle: `k = G A`;
@@ -140,7 +141,7 @@ impl ClothModel {
                 .iter()
                 .map(|f| area[f.0 as usize])
                 .sum();
-            stretch.push(a, b, l, (8.0 / 9.0) * material.stretch * areas / (l * l));
+            stretch.push(a, b, l, material.stretch * areas / (l * l));
             if e.face_count == 2 && bending_model == BendingModel::Hinges && material.bending > 0.0
             {
                 // Wing 1 lies in the triangle that runs a→b, wing 2 in the one that runs b→a.

@@ -70,7 +70,7 @@ impl Solver for ExplicitEuler {
             *f = env.gravity * *m;
         }
         forces::elastic(model, x, v, &mut self.force);
-        if env.air.density > 0.0 {
+        if env.air.acts() {
             forces::area_normals(model, x, &mut self.area_normal);
             for i in 0..x.len() {
                 let (c, n) = forces::drag(&env.air, &self.area_normal[i], &v[i]);

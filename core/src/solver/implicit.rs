@@ -1,25 +1,29 @@
-//! Implicit (backward) Euler after Baraff & Witkin 1998, with Newton iterations:
+//! Implicit Euler in the manner of Baraff & Witkin 1998, with Newton iterations. The velocity
+//! is backward Euler, v₁ = v₀ + h M⁻¹ f(x₁, v₁); the position takes the mean of the two
+//! velocities, x₁ = x₀ + ½ h (v₀ + v₁) (Newmark with γ = 1, β = ½). That keeps backward
+//! Euler's unconditional stability and its damping of stiff modes (the amplification goes to
+//! zero as h ω → ∞), and is exact where backward Euler is not: under a constant force (free fall
+//! has no time-step error) and at rest (a cloth in static equilibrium has zero velocity). One
+//! linearisation at x₀ gives Baraff–Witkin's system with ½ h² in place of h²:
 //!
-//!   (M + h D + h² K) Δv = h (f(x₀) + M g − D v₀ − h K v₀),   D = β K (Rayleigh damping),
+//!   (M + h D + ½ h² K) Δv = h (f(x₀) + M g − D v₀ − h K v₀),   D = β K (Rayleigh damping),
 //!
 //! solved by conjugate gradients with a block-Jacobi preconditioner, filtered (Baraff–Witkin's
 //! modified PCG) so that pinned particles do not move. Contact (see `contact`) enters the same
 //! system: its penalty spring and damping along the normal, and friction as a tangential damping
 //! that can stop a particle but never reverse it, so the springs around a particle know it is held.
-//! Gravity is integrated exactly for particles that touch nothing (x₁ = x₀ + h v₁ − ½ h² g), so
-//! free fall has no time-step error; touching ones take x₁ = x₀ + h v₁, so a cloth resting on a
-//! table has zero velocity. Stiffness is the PSD part of −∂f/∂x (see `elements`).
+//! Stiffness is the PSD part of −∂f/∂x (see `elements`).
 
 use rayon::prelude::*;
 
 use super::{Environment, Solver, StepStats};
 use crate::collider::resolve_contacts;
 use crate::contact::{self, Contacts, STICK_SPEED};
-use crate::{elements, forces};
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, MIN_PAR_LEN};
 use crate::state::ClothState;
 use crate::Vec3;
+use crate::{elements, forces};
 
 /// Fold rate below which bending hysteresis acts as sticking, rad/s.
 const STICK_RATE: f64 = 1e-2;
@@ -47,10 +51,6 @@ pub struct ImplicitEuler {
     /// The Newton iterate v₁ and its end-of-substep positions x₁.
     velocity: Vec<Vec3>,
     x1: Vec<Vec3>,
-    /// ½ h² g for free particles (gravity integrated exactly), zero for touching ones.
-    drift: Vec<Vec3>,
-    /// Normal force the contacts put on each particle at x₀, N.
-    support: Vec<Vec3>,
     contacts: Contacts,
     /// ∂θ/∂x of each hinge at the last assembly.
     hinge_grad: Vec<[Vec3; 4]>,
@@ -131,25 +131,27 @@ impl ImplicitEuler {
             previous: zeros(),
             velocity: zeros(),
             x1: zeros(),
-            drift: zeros(),
-            support: zeros(),
             contacts: Contacts::default(),
             hinge_grad: vec![[Vec3::zeros(); 4]; model.hinges.v.len()],
             area_normal: zeros(),
         }
     }
 
-    /// x₁ = x₀ + h v − ½h²a for every particle that is not pinned.
-    fn predict(&mut self, model: &ClothModel, x0: &[Vec3], h: f64) {
+    /// x₁ = x₀ + ½ h (v₀ + v₁) for every particle that is not pinned.
+    fn predict(&mut self, model: &ClothModel, x0: &[Vec3], v0: &[Vec3], h: f64) {
         self.x1
             .par_iter_mut()
             .zip(x0)
+            .zip(v0)
             .zip(&self.velocity)
-            .zip(&self.drift)
             .zip(&model.pinned)
             .with_min_len(MIN_PAR_LEN)
-            .for_each(|((((x, x0), v), d), &pinned)| {
-                *x = if pinned { *x0 } else { x0 + v * h - d }
+            .for_each(|((((x, x0), v0), v1), &pinned)| {
+                *x = if pinned {
+                    *x0
+                } else {
+                    x0 + (v0 + v1) * (0.5 * h)
+                }
             });
     }
 
@@ -283,33 +285,7 @@ impl Solver for ImplicitEuler {
         let g = env.gravity;
         let (x0, v0) = (&state.positions, &state.velocities);
         self.contacts.find(env.colliders, model, x0);
-        // Free particles fall exactly (x₁ = x₀ + h v₁ − ½h²g); those touching something take
-        // the plain backward-Euler update x₁ = x₀ + h v₁, so a cloth at rest stays at rest.
-        let half_h2g = g * (0.5 * h * h);
-        self.support.iter_mut().for_each(|s| *s = Vec3::zeros());
-        for j in 0..self.contacts.len() {
-            let i = self.contacts.particle[j] as usize;
-            let (_, _, fnorm) = self.contacts.coefficients(j, model.lumped_mass[i]);
-            self.support[i] += self.contacts.normal[j] * fnorm;
-        }
-        let edges = &self.contacts.edges;
-        for j in 0..edges.len() {
-            let e = edges.spring[j] as usize;
-            let (a, b) = (model.stretch.a[e] as usize, model.stretch.b[e] as usize);
-            let t = edges.t[j];
-            let m = (1.0 - t) * model.lumped_mass[a] + t * model.lumped_mass[b];
-            let (_, _, fnorm) = contact::coefficients(m, edges.depth[j]);
-            self.support[a] += edges.normal[j] * (fnorm * (1.0 - t));
-            self.support[b] += edges.normal[j] * (fnorm * t);
-        }
-        for (d, s) in self.drift.iter_mut().zip(&self.support) {
-            *d = if *s == Vec3::zeros() {
-                half_h2g
-            } else {
-                Vec3::zeros()
-            };
-        }
-        let air = env.air.density > 0.0;
+        let air = env.air.acts();
         if air {
             forces::area_normals(model, x0, &mut self.area_normal);
         }
@@ -332,7 +308,7 @@ impl Solver for ImplicitEuler {
                     .with_min_len(MIN_PAR_LEN)
                     .for_each(|(((b, f), kv), &m)| *b = (f + g * m) * h - kv * (h * (beta + h)));
             } else {
-                self.predict(model, x0, h);
+                self.predict(model, x0, v0, h);
                 let x1 = std::mem::take(&mut self.x1);
                 self.assemble(model, &x1);
                 self.x1 = x1;
@@ -349,8 +325,8 @@ impl Solver for ImplicitEuler {
                         *b = (f + g * m) * h - kv * (h * beta) - (v1 - v0) * m
                     });
             }
-            // A = M + (h² + h β) K + h D_air, the air's drag linearised at v₀ (f = −D_air v).
-            let scale = h * h + h * beta;
+            // A = M + (½h² + h β) K + h D_air, the air's drag linearised at v₀ (f = −D_air v).
+            let scale = 0.5 * h * h + h * beta;
             self.values
                 .par_iter_mut()
                 .with_min_len(MIN_PAR_LEN)
@@ -372,7 +348,7 @@ impl Solver for ImplicitEuler {
                 let (k, c, fnorm) = self.contacts.coefficients(j, model.lumped_mass[i]);
                 let nn = nrm * nrm.transpose();
                 let d = self.pattern.diagonal[i] as usize;
-                self.values[d] += nn * (h * h * k + h * c);
+                self.values[d] += nn * (0.5 * h * h * k + h * c);
                 let normal_rhs = if first {
                     fnorm - (h * k + c) * nrm.dot(&v0[i])
                 } else {
@@ -426,7 +402,7 @@ impl Solver for ImplicitEuler {
                     fnorm - k * nrm.dot(&(point(&self.x1) - point(x0))) - c * nrm.dot(&vp)
                 };
                 let ct = edges.friction[j] * fnorm / (tangent * vp0).norm().max(STICK_SPEED);
-                let block = nn * (h * h * k + h * c) + tangent * (h * ct);
+                let block = nn * (0.5 * h * h * k + h * c) + tangent * (h * ct);
                 let slots = self.spring_slots[e];
                 for (s, (p, q)) in slots.iter().zip([(0, 0), (0, 1), (1, 0), (1, 1)]) {
                     self.values[*s as usize] += block * (w[p] * w[q]);
@@ -460,7 +436,7 @@ impl Solver for ImplicitEuler {
             .with_min_len(MIN_PAR_LEN)
             .for_each(|((dv, v1), v0)| *dv = v1 - v0);
         self.previous.copy_from_slice(x0);
-        self.predict(model, x0, h);
+        self.predict(model, x0, v0, h);
         state.positions.copy_from_slice(&self.x1);
         for (i, v) in state.velocities.iter_mut().enumerate() {
             if !model.pinned[i] {

@@ -26,8 +26,10 @@ pub struct Environment<'a> {
 }
 
 /// Still air: each particle feels the pressure drag of its share of the cloth moving through it,
-/// f = −½ ρ C_d A |v·n| (v·n) n (the seed's Formula 17 with no wind), with A one third of the
-/// area of its triangles and n its normal. `density = 0` is vacuum.
+/// f = −(½ ρ C_d |v·n| + η) A (v·n) n (the seed's Formula 17 with no wind, plus an optional
+/// linear, viscous part η), with A one third of the area of its triangles and n its normal.
+/// `density = 0` and `viscosity = 0` is vacuum. A large η settles a scene to its static
+/// equilibrium quickly without changing that equilibrium (dynamic relaxation).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Air {
@@ -35,6 +37,8 @@ pub struct Air {
     pub density: f64,
     /// Pressure-drag coefficient of a plate moving along its normal (about 1.2 for a square plate).
     pub drag_coefficient: f64,
+    /// Linear drag per area and normal speed, N·s/m³ (0 for real air at cloth speeds).
+    pub viscosity: f64,
 }
 
 impl Default for Air {
@@ -42,6 +46,7 @@ impl Default for Air {
         Air {
             density: 1.2,
             drag_coefficient: 1.2,
+            viscosity: 0.0,
         }
     }
 }
@@ -51,7 +56,13 @@ impl Air {
         Air {
             density: 0.0,
             drag_coefficient: 0.0,
+            viscosity: 0.0,
         }
+    }
+
+    /// Whether the air exerts any force.
+    pub fn acts(&self) -> bool {
+        self.density > 0.0 || self.viscosity > 0.0
     }
 }
 
@@ -147,7 +158,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             method: Method::Implicit,
-            substeps: 12,
+            substeps: 16,
             tolerance: 1e-3,
             max_iterations: 200,
             newton_iterations: 1,

@@ -259,7 +259,7 @@ impl Solver for VertexBlockDescent {
                 x0[i] + v0[i] * h + env.gravity * (h * h)
             };
         }
-        if env.air.density > 0.0 {
+        if env.air.acts() {
             forces::area_normals(model, x0, &mut self.area_normal);
             for i in 0..n {
                 self.drag[i] = forces::drag(&env.air, &self.area_normal[i], &v0[i]);
@@ -331,7 +331,9 @@ impl VertexBlockDescent {
             return;
         }
         self.extra_force.iter_mut().for_each(|f| *f = Vec3::zeros());
-        self.extra_hessian.iter_mut().for_each(|b| *b = Block::zeros());
+        self.extra_hessian
+            .iter_mut()
+            .for_each(|b| *b = Block::zeros());
         self.extra_dirty = !e.is_empty();
         for j in 0..e.len() {
             let s = e.spring[j] as usize;

@@ -106,7 +106,7 @@ impl Solver for Xpbd {
         let (x, v) = (&mut state.positions, &mut state.velocities);
         self.previous.copy_from_slice(x);
         self.contacts.find(env.colliders, model, x);
-        if env.air.density > 0.0 {
+        if env.air.acts() {
             forces::area_normals(model, x, &mut self.area_normal);
         }
         for i in 0..n {
@@ -114,11 +114,12 @@ impl Solver for Xpbd {
                 continue;
             }
             v[i] += env.gravity * h;
-            if env.air.density > 0.0 {
+            if env.air.acts() {
                 let (c, nrm) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
                 // Implicit in the normal speed: never reverses it.
                 let vn = v[i].dot(&nrm);
-                v[i] -= nrm * (vn * (h * c / model.lumped_mass[i]) / (1.0 + h * c / model.lumped_mass[i]));
+                v[i] -= nrm
+                    * (vn * (h * c / model.lumped_mass[i]) / (1.0 + h * c / model.lumped_mass[i]));
             }
             x[i] += v[i] * h;
         }

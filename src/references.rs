@@ -1,0 +1,352 @@
+//! Reference problems with analytic answers, for the accuracy tests, `weft chart` and the
+//! benchmark: each builds its scene, runs it with the given solver settings and returns what it
+//! measured next to what theory says.
+//!
+//! - catenary: a strip with no bending stiffness pinned at both ends of a 1 m span hangs as
+//!   y = a cosh(x/a) − a; its sag is set by the strip's length alone (0.29234 m for 1.2 m).
+//! - cantilever: a strip clamped at one end bends under its own weight; its tip deflection is
+//!   the large-deflection elastica's, integrated here (`elastica_tip`).
+//! - static stretch: a strip hanging from its top edge elongates under its own weight by
+//!   ρ g H² / (2 k) for the stretch stiffness k of its springs along the strip.
+//! - free fall: the centre of mass follows y₀ − g t²/2.
+//!
+//! Static problems settle with a viscous air (dynamic relaxation), which leaves the
+//! equilibrium unchanged.
+
+use std::time::Instant;
+
+use serde::Serialize;
+use weft_core::mesh::{sheet, TriMesh};
+use weft_core::solver::Air;
+use weft_core::{BendingModel, ClothModel, Material, SolverSettings, Unstable, Vec3, World};
+
+/// What a reference run measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct Outcome {
+    pub reference: String,
+    pub solver: String,
+    pub segments: usize,
+    pub substeps: usize,
+    pub iterations: usize,
+    pub measured: f64,
+    pub expected: f64,
+    /// |measured − expected| / |expected|.
+    pub relative_error: f64,
+    pub wall_s: f64,
+    pub frames: usize,
+}
+
+/// The reference problems by name, for the command line.
+pub const NAMES: &[&str] = &["catenary", "cantilever", "stretch", "free-fall"];
+
+/// Runs reference `name` at `segments` elements along the strip.
+pub fn run(name: &str, settings: &SolverSettings, segments: usize) -> anyhow::Result<Outcome> {
+    Ok(match name {
+        "catenary" => catenary(settings, segments, 1.2)?,
+        "cantilever" => cantilever(settings, segments)?,
+        "stretch" => static_stretch(settings, segments)?,
+        "free-fall" => free_fall(settings, segments)?,
+        other => anyhow::bail!("unknown reference `{other}` (known: {})", NAMES.join(", ")),
+    })
+}
+
+const FPS: f64 = 25.0;
+
+/// Steps `world` until no particle moves faster than `speed` (after at least `min_frames`) or
+/// `max_frames` have passed; returns the frames stepped.
+fn settle(
+    world: &mut World,
+    speed: f64,
+    min_frames: usize,
+    max_frames: usize,
+) -> Result<usize, Unstable> {
+    for f in 1..=max_frames {
+        let stats = world.step_frame(1.0 / FPS)?;
+        if f >= min_frames && stats.max_speed < speed {
+            return Ok(f);
+        }
+    }
+    Ok(max_frames)
+}
+
+fn outcome(
+    reference: &str,
+    settings: &SolverSettings,
+    segments: usize,
+    measured: f64,
+    expected: f64,
+    wall: Instant,
+    frames: usize,
+) -> Outcome {
+    Outcome {
+        reference: reference.into(),
+        solver: settings.method.name().into(),
+        segments,
+        substeps: settings.substeps,
+        iterations: settings.iterations,
+        measured,
+        expected,
+        relative_error: ((measured - expected) / expected).abs(),
+        wall_s: wall.elapsed().as_secs_f64(),
+        frames,
+    }
+}
+
+/// A world with gravity, no colliders and the given air.
+fn world(settings: &SolverSettings, air: Air) -> World {
+    let mut w = World::new(Vec3::new(0.0, -9.81, 0.0), Vec::new(), settings.clone());
+    w.air = air;
+    w
+}
+
+/// Air thick enough to settle a cotton strip in about a second.
+fn settling_air() -> Air {
+    Air {
+        viscosity: 1.0,
+        ..Air::vacuum()
+    }
+}
+
+/// The catenary's sag for a chain of `length` over `span`: solve 2a sinh(span/2a) = length.
+pub fn catenary_sag(span: f64, length: f64) -> f64 {
+    let (mut lo, mut hi) = (1e-3, 1e3);
+    for _ in 0..200 {
+        let a = 0.5 * (lo + hi);
+        if 2.0 * a * (span / (2.0 * a)).sinh() > length {
+            lo = a;
+        } else {
+            hi = a;
+        }
+    }
+    let a = 0.5 * (lo + hi);
+    a * (span / (2.0 * a)).cosh() - a
+}
+
+/// A 2 cm strip of `length` pinned at both ends of a 1 m span, with no bending stiffness.
+pub fn catenary(
+    settings: &SolverSettings,
+    segments: usize,
+    length: f64,
+) -> Result<Outcome, Unstable> {
+    let span = 1.0;
+    // Start on a circular arc of the right length through both pins.
+    let (mut lo, mut hi) = (1e-6, std::f64::consts::PI);
+    for _ in 0..100 {
+        let t = 0.5 * (lo + hi);
+        if t.sin() / t > span / length {
+            lo = t;
+        } else {
+            hi = t;
+        }
+    }
+    let half_angle = 0.5 * (lo + hi);
+    let radius = length / (2.0 * half_angle);
+    let mesh = sheet(segments, 1, |u, v| {
+        let a = (2.0 * u - 1.0) * half_angle;
+        Vec3::new(
+            radius * a.sin(),
+            1.0 - radius * (half_angle.cos() - a.cos()),
+            0.02 * v,
+        )
+    });
+    let material = Material {
+        bending: 0.0,
+        bending_hysteresis: 0.0,
+        ..Material::cotton()
+    };
+    let pins = [
+        mesh.groups["edge_u0"].clone(),
+        mesh.groups["edge_u1"].clone(),
+    ]
+    .concat();
+    let model = ClothModel::new(&mesh, &material, &pins, BendingModel::None).expect("valid strip");
+    let start = Instant::now();
+    let mut w = world(settings, settling_air());
+    w.add_cloth("catenary", model);
+    let frames = settle(&mut w, 1e-4, 25, 500)?;
+    let lowest = w.cloths[0]
+        .state
+        .positions
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::INFINITY, f64::min);
+    Ok(outcome(
+        "catenary",
+        settings,
+        segments,
+        1.0 - lowest,
+        catenary_sag(span, length),
+        start,
+        frames,
+    ))
+}
+
+/// Tip deflection of a cantilever of `length` and bending rigidity `b` under its own weight `q`
+/// per unit length (large deflection: B θ'' = −q (L − s) cos θ, θ(0) = 0, θ'(L) = 0), found by
+/// shooting on the root moment with RK4.
+pub fn elastica_tip(length: f64, b: f64, q: f64) -> f64 {
+    let steps = 4000;
+    let ds = length / steps as f64;
+    // State (θ, M, deflection); returns the state at the tip for root moment m0.
+    let shoot = |m0: f64| {
+        let rate = |s: f64, y: [f64; 3]| [y[1] / b, -q * (length - s) * y[0].cos(), y[0].sin()];
+        let mut y = [0.0, m0, 0.0];
+        for k in 0..steps {
+            let s = k as f64 * ds;
+            let add = |y: [f64; 3], d: [f64; 3], f: f64| {
+                [y[0] + d[0] * f, y[1] + d[1] * f, y[2] + d[2] * f]
+            };
+            let k1 = rate(s, y);
+            let k2 = rate(s + ds / 2.0, add(y, k1, ds / 2.0));
+            let k3 = rate(s + ds / 2.0, add(y, k2, ds / 2.0));
+            let k4 = rate(s + ds, add(y, k3, ds));
+            for i in 0..3 {
+                y[i] += ds / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+        y
+    };
+    // M(L) falls as m0 falls; the root moment lies between 0 and the small-deflection q L²/2.
+    let (mut lo, mut hi) = (0.0, q * length * length / 2.0 * 1.0001);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if shoot(mid)[1] > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    shoot(0.5 * (lo + hi))[2]
+}
+
+/// The cantilever's material: cotton's density, a card-like bending rigidity so that 20 cm of
+/// strip bends far (q L³ / B ≈ 6), no hysteresis (a static reference).
+pub fn cantilever_material() -> Material {
+    Material {
+        bending: 2.0e-3,
+        bending_hysteresis: 0.0,
+        ..Material::cotton()
+    }
+}
+
+/// A 20 cm × 2 cm strip clamped over its first segment (two pinned columns), free length 20 cm.
+pub fn cantilever(settings: &SolverSettings, segments: usize) -> Result<Outcome, Unstable> {
+    let length = 0.2;
+    let ds = length / segments as f64;
+    let mesh = sheet(segments + 1, 1, |u, v| {
+        Vec3::new(-ds + u * (length + ds), 1.0, 0.02 * v)
+    });
+    let material = cantilever_material();
+    let pins: Vec<u32> = (0..mesh.positions.len() as u32)
+        .filter(|&i| mesh.positions[i as usize].x < 1e-9)
+        .collect();
+    let model =
+        ClothModel::new(&mesh, &material, &pins, BendingModel::Hinges).expect("valid strip");
+    let start = Instant::now();
+    let mut w = world(settings, settling_air());
+    w.add_cloth("cantilever", model);
+    let frames = settle(&mut w, 1e-4, 25, 500)?;
+    let tip = tip_drop(&mesh, &w);
+    let q = material.density * 9.81;
+    Ok(outcome(
+        "cantilever",
+        settings,
+        segments,
+        tip,
+        elastica_tip(length, material.bending, q),
+        start,
+        frames,
+    ))
+}
+
+/// How far the free end (the last column) has dropped, m.
+fn tip_drop(mesh: &TriMesh, w: &World) -> f64 {
+    let end = &mesh.groups["edge_u1"];
+    let x = &w.cloths[0].state.positions;
+    end.iter()
+        .map(|&i| mesh.positions[i as usize].y - x[i as usize].y)
+        .sum::<f64>()
+        / end.len() as f64
+}
+
+/// A 2 cm × 40 cm strip hanging from its top edge: its length grows by ρ g H² / (2 k₁), with
+/// k₁ the strip's stretch stiffness along its length (N/m), here the material's stretch.
+pub fn static_stretch(settings: &SolverSettings, segments: usize) -> Result<Outcome, Unstable> {
+    let (height, width) = (0.4, 0.02);
+    let mesh = sheet(1, segments, |u, v| {
+        Vec3::new(width * u, 1.0 - height * v, 0.0)
+    });
+    let material = Material {
+        bending: 0.0,
+        bending_hysteresis: 0.0,
+        ..Material::cotton()
+    };
+    let top: Vec<u32> = (0..mesh.positions.len() as u32)
+        .filter(|&i| mesh.positions[i as usize].y > 1.0 - 1e-9)
+        .collect();
+    let model = ClothModel::new(&mesh, &material, &top, BendingModel::None).expect("valid strip");
+    let start = Instant::now();
+    let mut w = world(settings, settling_air());
+    w.add_cloth("strip", model);
+    let frames = settle(&mut w, 1e-6, 25, 500)?;
+    let x = &w.cloths[0].state.positions;
+    let bottom: Vec<usize> = (0..x.len())
+        .filter(|&i| mesh.positions[i].y < 1.0 - height + 1e-9)
+        .collect();
+    let drop = bottom
+        .iter()
+        .map(|&i| mesh.positions[i].y - x[i].y)
+        .sum::<f64>()
+        / bottom.len() as f64;
+    let expected = material.density * 9.81 * height * height / (2.0 * material.stretch);
+    Ok(outcome(
+        "stretch", settings, segments, drop, expected, start, frames,
+    ))
+}
+
+/// A sheet falls for 2 s in vacuum: the centre of mass's drop against g t²/2.
+pub fn free_fall(settings: &SolverSettings, segments: usize) -> Result<Outcome, Unstable> {
+    let mesh = sheet(segments, segments, |u, v| Vec3::new(u, 30.0, v));
+    let model = ClothModel::new(&mesh, &Material::cotton(), &[], BendingModel::Hinges)
+        .expect("valid sheet");
+    let start = Instant::now();
+    let mut w = world(settings, Air::vacuum());
+    w.add_cloth("sheet", model);
+    let y0 = w.cloths[0].state.centre_of_mass(&w.cloths[0].model).y;
+    let frames = 50;
+    for _ in 0..frames {
+        w.step_frame(1.0 / FPS)?;
+    }
+    let t = frames as f64 / FPS;
+    let c = &w.cloths[0];
+    Ok(outcome(
+        "free-fall",
+        settings,
+        segments,
+        y0 - c.state.centre_of_mass(&c.model).y,
+        0.5 * 9.81 * t * t,
+        start,
+        frames,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_analytic_answers_match_their_limits() {
+        assert!((catenary_sag(1.0, 1.2) - 0.29234).abs() < 1e-5);
+        assert!((catenary_sag(1.0, 1.5) - 0.50263).abs() < 1e-5);
+        // Small deflection: q L⁴ / 8B.
+        let (l, b, q): (f64, f64, f64) = (0.2, 1.0, 0.01);
+        let small = q * l.powi(4) / (8.0 * b);
+        assert!((elastica_tip(l, b, q) - small).abs() < 1e-4 * small);
+        // Large deflection: less than the linear estimate, and below the length.
+        let big = elastica_tip(0.2, 2e-3, 1.4715);
+        assert!(
+            big < 1.4715 * 0.2f64.powi(4) / 8.0 / 2e-3 && big < 0.2 && big > 0.05,
+            "{big}"
+        );
+    }
+}
