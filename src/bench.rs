@@ -56,6 +56,14 @@ pub fn tablecloth(
     n: usize,
     configure: impl FnOnce(&mut crate::scene::Scene),
 ) -> anyhow::Result<BenchResult> {
+    Ok(tablecloth_with_positions(n, configure)?.0)
+}
+
+/// `tablecloth`, also returning the final positions.
+pub fn tablecloth_with_positions(
+    n: usize,
+    configure: impl FnOnce(&mut crate::scene::Scene),
+) -> anyhow::Result<(BenchResult, Vec<weft_core::Vec3>)> {
     let (mut scene, mesh) = demo::tablecloth(n)?;
     configure(&mut scene);
     let loaded = scene.build(vec![mesh])?;
@@ -94,7 +102,8 @@ pub fn tablecloth(
     let c = &world.cloths[0];
     let x = &c.state.positions;
     let shadow = metrics::shadow_area(&c.model.triangles, x, 0.002);
-    Ok(BenchResult {
+    let positions = x.clone();
+    let result = BenchResult {
         scene: "tablecloth".into(),
         subdivisions: n,
         vertices: c.model.particle_count(),
@@ -116,5 +125,6 @@ pub fn tablecloth(
         final_kinetic_energy_j: c.state.kinetic_energy(&c.model),
         newton_iterations: newton,
         unstable,
-    })
+    };
+    Ok((result, positions))
 }

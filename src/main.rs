@@ -24,27 +24,68 @@ enum Command {
     Bake(BakeArgs),
     /// Time the reference scene at several resolutions (simulation only).
     Bench(BenchArgs),
+    /// Chart error against wall time for every solver on a reference scene (CSV, JSON, SVG, PNG).
+    Chart(ChartArgs),
+}
+
+#[derive(Args)]
+struct ChartArgs {
+    /// Reference scene: tablecloth, cantilever or catenary.
+    #[arg(default_value = "cantilever")]
+    scene: String,
+    /// Subdivisions of the cloth (a side of the tablecloth, the length of a strip).
+    #[arg(long, default_value_t = 20)]
+    subdivisions: usize,
+    /// Comma-separated solvers to chart.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "explicit,implicit,xpbd,vbd"
+    )]
+    solvers: Vec<String>,
+    /// Output folder.
+    #[arg(short, long, default_value = "chart")]
+    output: PathBuf,
 }
 
 #[derive(Args)]
 struct SolverArgs {
-    /// Solver method: implicit.
+    /// Solver method: explicit, implicit, xpbd or vbd.
     #[arg(long)]
     solver: Option<String>,
     /// Substeps per frame.
     #[arg(long)]
     substeps: Option<usize>,
+    /// Sweeps per substep (xpbd, vbd).
+    #[arg(long)]
+    iterations: Option<usize>,
+}
+
+/// A comma-separated list of solver names.
+fn parse_methods(names: &[String]) -> Result<Vec<Method>> {
+    names
+        .iter()
+        .map(|name| {
+            Method::parse(name).with_context(|| {
+                format!(
+                    "unknown solver `{name}` (known: {})",
+                    Method::ALL.map(|m| m.name()).join(", ")
+                )
+            })
+        })
+        .collect()
 }
 
 impl SolverArgs {
     fn apply(&self, scene: &mut Scene) -> Result<()> {
         if let Some(name) = &self.solver {
-            scene.solver.method = Method::parse(name).with_context(|| {
-                format!(
-                    "unknown solver `{name}` (known: {})",
-                    Method::ALL.map(|m| m.name()).join(", ")
-                )
-            })?;
+            scene.solver.method = parse_methods(std::slice::from_ref(name))?[0];
+        }
+        if let Some(i) = self.iterations {
+            if i == 0 {
+                bail!("--iterations must be at least 1");
+            }
+            scene.solver.iterations = i;
         }
         if let Some(s) = self.substeps {
             if s == 0 {
@@ -113,6 +154,7 @@ fn run() -> Result<()> {
     match cli.command {
         Command::Bake(a) => bake_command(a),
         Command::Bench(a) => bench_command(a),
+        Command::Chart(a) => chart_command(a),
     }
 }
 
@@ -226,6 +268,32 @@ fn bench_command(a: BenchArgs) -> Result<()> {
     }
     if failed {
         bail!("a bake went unstable");
+    }
+    Ok(())
+}
+
+fn chart_command(a: ChartArgs) -> Result<()> {
+    let methods = parse_methods(&a.solvers)?;
+    let points = weft::chart::run(&a.scene, &methods, a.subdivisions)?;
+    println!(
+        "{:>9} {:>5} {:>5} {:>9} {:>11}",
+        "solver", "sub", "iter", "wall s", "error"
+    );
+    for p in &points {
+        match &p.unstable {
+            None => println!(
+                "{:>9} {:>5} {:>5} {:>9.3} {:>11.3e}",
+                p.solver, p.substeps, p.iterations, p.wall_s, p.error
+            ),
+            Some(why) => println!(
+                "{:>9} {:>5} {:>5}   unstable: {why}",
+                p.solver, p.substeps, p.iterations
+            ),
+        }
+    }
+    let name = format!("{}_{}", a.scene, a.subdivisions);
+    for f in weft::chart::write(&points, &a.output, &name)? {
+        println!("wrote {}", f.display());
     }
     Ok(())
 }

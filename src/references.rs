@@ -39,6 +39,15 @@ pub struct Outcome {
 /// The reference problems by name, for the command line.
 pub const NAMES: &[&str] = &["catenary", "cantilever", "stretch", "free-fall"];
 
+/// The model reference `name` simulates at `segments` (for step-size estimates).
+pub fn model(name: &str, segments: usize) -> anyhow::Result<ClothModel> {
+    Ok(match name {
+        "catenary" => catenary_model(segments, 1.2).1,
+        "cantilever" => cantilever_model(segments).1,
+        other => anyhow::bail!("no model for reference `{other}`"),
+    })
+}
+
 /// Runs reference `name` at `segments` elements along the strip.
 pub fn run(name: &str, settings: &SolverSettings, segments: usize) -> anyhow::Result<Outcome> {
     Ok(match name {
@@ -128,38 +137,7 @@ pub fn catenary(
     segments: usize,
     length: f64,
 ) -> Result<Outcome, Unstable> {
-    let span = 1.0;
-    // Start on a circular arc of the right length through both pins.
-    let (mut lo, mut hi) = (1e-6, std::f64::consts::PI);
-    for _ in 0..100 {
-        let t = 0.5 * (lo + hi);
-        if t.sin() / t > span / length {
-            lo = t;
-        } else {
-            hi = t;
-        }
-    }
-    let half_angle = 0.5 * (lo + hi);
-    let radius = length / (2.0 * half_angle);
-    let mesh = sheet(segments, 1, |u, v| {
-        let a = (2.0 * u - 1.0) * half_angle;
-        Vec3::new(
-            radius * a.sin(),
-            1.0 - radius * (half_angle.cos() - a.cos()),
-            0.02 * v,
-        )
-    });
-    let material = Material {
-        bending: 0.0,
-        bending_hysteresis: 0.0,
-        ..Material::cotton()
-    };
-    let pins = [
-        mesh.groups["edge_u0"].clone(),
-        mesh.groups["edge_u1"].clone(),
-    ]
-    .concat();
-    let model = ClothModel::new(&mesh, &material, &pins, BendingModel::None).expect("valid strip");
+    let (_, model) = catenary_model(segments, length);
     let start = Instant::now();
     let mut w = world(settings, settling_air());
     w.add_cloth("catenary", model);
@@ -175,10 +153,46 @@ pub fn catenary(
         settings,
         segments,
         1.0 - lowest,
-        catenary_sag(span, length),
+        catenary_sag(1.0, length),
         start,
         frames,
     ))
+}
+
+/// The catenary's strip, started on a circular arc of the right length through both pins.
+pub fn catenary_model(segments: usize, length: f64) -> (TriMesh, ClothModel) {
+    let span = 1.0;
+    let (mut lo, mut hi) = (1e-6, std::f64::consts::PI);
+    for _ in 0..100 {
+        let t = 0.5 * (lo + hi);
+        if t.sin() / t > span / length {
+            lo = t;
+        } else {
+            hi = t;
+        }
+    }
+    let half_angle = 0.5 * (lo + hi);
+    let radius = length / (2.0 * half_angle);
+    let mesh = sheet(segments, 1, |u, v| {
+        let a = (2.0 * u - 1.0) * half_angle;
+        Vec3::new(
+            radius * a.sin(),
+            1.0 - radius * (a.cos() - half_angle.cos()),
+            0.02 * v,
+        )
+    });
+    let material = Material {
+        bending: 0.0,
+        bending_hysteresis: 0.0,
+        ..Material::cotton()
+    };
+    let pins = [
+        mesh.groups["edge_u0"].clone(),
+        mesh.groups["edge_u1"].clone(),
+    ]
+    .concat();
+    let model = ClothModel::new(&mesh, &material, &pins, BendingModel::None).expect("valid strip");
+    (mesh, model)
 }
 
 /// Tip deflection of a cantilever of `length` and bending rigidity `b` under its own weight `q`
@@ -231,32 +245,39 @@ pub fn cantilever_material() -> Material {
 
 /// A 20 cm × 2 cm strip clamped over its first segment (two pinned columns), free length 20 cm.
 pub fn cantilever(settings: &SolverSettings, segments: usize) -> Result<Outcome, Unstable> {
-    let length = 0.2;
-    let ds = length / segments as f64;
-    let mesh = sheet(segments + 1, 1, |u, v| {
-        Vec3::new(-ds + u * (length + ds), 1.0, 0.02 * v)
-    });
-    let material = cantilever_material();
-    let pins: Vec<u32> = (0..mesh.positions.len() as u32)
-        .filter(|&i| mesh.positions[i as usize].x < 1e-9)
-        .collect();
-    let model =
-        ClothModel::new(&mesh, &material, &pins, BendingModel::Hinges).expect("valid strip");
+    let (mesh, model) = cantilever_model(segments);
+    let material = model.material.clone();
     let start = Instant::now();
     let mut w = world(settings, settling_air());
     w.add_cloth("cantilever", model);
     let frames = settle(&mut w, 1e-4, 25, 500)?;
-    let tip = tip_drop(&mesh, &w);
     let q = material.density * 9.81;
     Ok(outcome(
         "cantilever",
         settings,
         segments,
-        tip,
-        elastica_tip(length, material.bending, q),
+        tip_drop(&mesh, &w),
+        elastica_tip(CANTILEVER_LENGTH, material.bending, q),
         start,
         frames,
     ))
+}
+
+const CANTILEVER_LENGTH: f64 = 0.2;
+
+/// The cantilever's strip, its first segment (x ≤ 0) pinned.
+pub fn cantilever_model(segments: usize) -> (TriMesh, ClothModel) {
+    let length = CANTILEVER_LENGTH;
+    let ds = length / segments as f64;
+    let mesh = sheet(segments + 1, 1, |u, v| {
+        Vec3::new(-ds + u * (length + ds), 1.0, 0.02 * v)
+    });
+    let pins: Vec<u32> = (0..mesh.positions.len() as u32)
+        .filter(|&i| mesh.positions[i as usize].x < 1e-9)
+        .collect();
+    let model = ClothModel::new(&mesh, &cantilever_material(), &pins, BendingModel::Hinges)
+        .expect("valid strip");
+    (mesh, model)
 }
 
 /// How far the free end (the last column) has dropped, m.

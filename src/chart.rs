@@ -1,0 +1,306 @@
+//! `weft chart`: speed against accuracy. Every solver runs a reference scene at a ladder of
+//! substep (and iteration) counts; each run gives a wall time and an error against the analytic
+//! answer (cantilever, catenary) or a converged run (tablecloth: implicit Euler at 64 substeps).
+//! The points go to CSV and JSON, and to an SVG and a PNG of error against time, one curve per
+//! solver: the lower left is better, and the curve's lower-left edge is what each solver can do.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde::Serialize;
+use weft_core::solver::explicit::stable_step;
+use weft_core::{Method, SolverSettings, Vec3};
+
+use crate::{bench, references};
+
+/// The scenes `weft chart` knows.
+pub const SCENES: &[&str] = &["tablecloth", "cantilever", "catenary"];
+
+/// One run of the chart.
+#[derive(Clone, Debug, Serialize)]
+pub struct ChartPoint {
+    pub scene: String,
+    pub solver: String,
+    pub subdivisions: usize,
+    pub substeps: usize,
+    pub iterations: usize,
+    pub wall_s: f64,
+    /// Relative error against the analytic answer, or for the tablecloth the RMS distance of the
+    /// final positions from the converged run, m.
+    pub error: f64,
+    /// Tablecloth only: drape coefficient, and its difference from the converged run (points).
+    pub drape_coefficient: Option<f64>,
+    pub drape_error: Option<f64>,
+    /// Why the run stopped, if it went unstable (such points are not drawn).
+    pub unstable: Option<String>,
+}
+
+/// The settings each solver is charted at, cheapest first. Explicit Euler starts just above its
+/// stability limit for the scene's model (found from `stable_step`).
+pub fn ladder(method: Method, stable_substeps: usize) -> Vec<SolverSettings> {
+    let with = |substeps: usize, iterations: usize| SolverSettings {
+        method,
+        substeps,
+        iterations,
+        ..Default::default()
+    };
+    match method {
+        Method::Implicit => [2, 4, 8, 16, 32].map(|s| with(s, 10)).to_vec(),
+        Method::Xpbd => [(8, 10), (16, 10), (32, 10), (64, 20), (128, 20)]
+            .map(|(s, i)| with(s, i))
+            .to_vec(),
+        Method::Vbd => [(4, 10), (8, 10), (16, 10), (32, 20), (64, 20)]
+            .map(|(s, i)| with(s, i))
+            .to_vec(),
+        Method::Explicit => [1.1, 2.0, 4.0]
+            .map(|f| with((stable_substeps as f64 * f).ceil() as usize, 1))
+            .to_vec(),
+    }
+}
+
+/// Runs the chart of `scene` at `subdivisions` for `methods`.
+pub fn run(scene: &str, methods: &[Method], subdivisions: usize) -> Result<Vec<ChartPoint>> {
+    let frame_time = 1.0 / 25.0;
+    let stable = |model: &weft_core::ClothModel| (frame_time / stable_step(model)).ceil() as usize;
+    let mut points = Vec::new();
+    match scene {
+        "tablecloth" => {
+            let (reference, reference_x) = bench::tablecloth_with_positions(subdivisions, |s| {
+                s.solver.substeps = 64;
+            })?;
+            let (_, mesh) = crate::demo::tablecloth(subdivisions)?;
+            let model = weft_core::ClothModel::new(
+                &mesh.mesh,
+                &weft_presets::get("cotton")?.material,
+                &[],
+                Default::default(),
+            )?;
+            for &method in methods {
+                for settings in ladder(method, stable(&model)) {
+                    let (r, x) = bench::tablecloth_with_positions(subdivisions, |s| {
+                        s.solver = settings.clone();
+                    })?;
+                    points.push(ChartPoint {
+                        scene: scene.into(),
+                        solver: method.name().into(),
+                        subdivisions,
+                        substeps: settings.substeps,
+                        iterations: settings.iterations,
+                        wall_s: r.wall_s,
+                        error: rms_distance(&x, &reference_x),
+                        drape_coefficient: Some(r.drape_coefficient),
+                        drape_error: Some(
+                            (r.drape_coefficient - reference.drape_coefficient).abs(),
+                        ),
+                        unstable: r.unstable,
+                    });
+                }
+            }
+        }
+        "cantilever" | "catenary" => {
+            let model = references::model(scene, subdivisions)?;
+            for &method in methods {
+                for settings in ladder(method, stable(&model)) {
+                    let (wall_s, error, unstable) =
+                        match references::run(scene, &settings, subdivisions) {
+                            Ok(o) => (o.wall_s, o.relative_error, None),
+                            Err(e) => (f64::NAN, f64::NAN, Some(format!("{e:#}"))),
+                        };
+                    points.push(ChartPoint {
+                        scene: scene.into(),
+                        solver: method.name().into(),
+                        subdivisions,
+                        substeps: settings.substeps,
+                        iterations: settings.iterations,
+                        wall_s,
+                        error,
+                        drape_coefficient: None,
+                        drape_error: None,
+                        unstable,
+                    });
+                }
+            }
+        }
+        other => anyhow::bail!(
+            "unknown chart scene `{other}` (known: {})",
+            SCENES.join(", ")
+        ),
+    }
+    Ok(points)
+}
+
+fn rms_distance(a: &[Vec3], b: &[Vec3]) -> f64 {
+    let sum: f64 = a.iter().zip(b).map(|(p, q)| (p - q).norm_squared()).sum();
+    (sum / a.len() as f64).sqrt()
+}
+
+/// Writes `NAME.csv`, `NAME.json`, `NAME.svg` and `NAME.png` into `dir`; returns their paths.
+pub fn write(points: &[ChartPoint], dir: &Path, name: &str) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut csv = String::from(
+        "scene,solver,subdivisions,substeps,iterations,wall_s,error,drape_coefficient,drape_error,unstable\n",
+    );
+    let opt = |v: Option<f64>| v.map(|v| v.to_string()).unwrap_or_default();
+    for p in points {
+        csv += &format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            p.scene,
+            p.solver,
+            p.subdivisions,
+            p.substeps,
+            p.iterations,
+            p.wall_s,
+            p.error,
+            opt(p.drape_coefficient),
+            opt(p.drape_error),
+            p.unstable
+                .as_deref()
+                .unwrap_or("")
+                .replace([',', '\n'], ";")
+        );
+    }
+    let files = [
+        dir.join(format!("{name}.csv")),
+        dir.join(format!("{name}.json")),
+        dir.join(format!("{name}.svg")),
+        dir.join(format!("{name}.png")),
+    ];
+    weft_exporters::write_atomically(&files[0], |w| w.write_all(csv.as_bytes()))?;
+    let json = serde_json::to_string_pretty(points)?;
+    weft_exporters::write_atomically(&files[1], |w| w.write_all(json.as_bytes()))?;
+    let title = format!(
+        "{} at N = {}: error against wall time",
+        points.first().map(|p| p.scene.as_str()).unwrap_or(name),
+        points.first().map(|p| p.subdivisions).unwrap_or(0)
+    );
+    let fonts = fonts_available();
+    {
+        let tmp = weft_exporters::temporary_path(&files[2]);
+        let root = SVGBackend::new(&tmp, (900, 600)).into_drawing_area();
+        draw(&root, points, &title, fonts)?;
+        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+        drop(root);
+        std::fs::rename(&tmp, &files[2])?;
+    }
+    {
+        let tmp = weft_exporters::temporary_path(&files[3]).with_extension("tmp.png");
+        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+        draw(&root, points, &title, fonts)?;
+        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+        drop(root);
+        std::fs::rename(&tmp, &files[3])?;
+    }
+    Ok(files.to_vec())
+}
+
+/// Registers a system sans-serif font for the chart's text; without one the chart is drawn
+/// without labels.
+fn fonts_available() -> bool {
+    static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FONT.get_or_init(|| {
+        let candidates = [
+            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/TTF/DejaVuSans.ttf",
+            "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+            "/Library/Fonts/Arial.ttf",
+            "C:\\Windows\\Fonts\\arial.ttf",
+        ];
+        candidates.iter().any(|path| {
+            std::fs::read(path).ok().is_some_and(|bytes| {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok()
+            })
+        })
+    })
+}
+
+const COLOURS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    points: &[ChartPoint],
+    title: &str,
+    fonts: bool,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing the chart: {e}");
+    root.fill(&WHITE).map_err(e)?;
+    let drawn: Vec<&ChartPoint> = points
+        .iter()
+        .filter(|p| p.unstable.is_none() && p.error.is_finite() && p.error > 0.0 && p.wall_s > 0.0)
+        .collect();
+    let (mut t0, mut t1, mut e0, mut e1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in &drawn {
+        t0 = t0.min(p.wall_s);
+        t1 = t1.max(p.wall_s);
+        e0 = e0.min(p.error);
+        e1 = e1.max(p.error);
+    }
+    if drawn.is_empty() {
+        (t0, t1, e0, e1) = (0.01, 1.0, 1e-3, 1.0);
+    }
+    let mut builder = ChartBuilder::on(root);
+    builder.margin(20);
+    if fonts {
+        builder
+            .caption(title, ("sans-serif", 22))
+            .x_label_area_size(45)
+            .y_label_area_size(70);
+    }
+    let mut chart = builder
+        .build_cartesian_2d(
+            (t0 / 1.5..t1 * 1.5).log_scale(),
+            (e0 / 1.5..e1 * 1.5).log_scale(),
+        )
+        .map_err(e)?;
+    let mut mesh = chart.configure_mesh();
+    if fonts {
+        mesh.x_desc("wall time, s").y_desc("error");
+    } else {
+        mesh.disable_x_axis().disable_y_axis();
+    }
+    mesh.draw().map_err(e)?;
+    let mut solvers: Vec<&str> = drawn.iter().map(|p| p.solver.as_str()).collect();
+    solvers.dedup();
+    solvers.sort_unstable();
+    solvers.dedup();
+    for (k, solver) in solvers.iter().enumerate() {
+        let colour = COLOURS[k % COLOURS.len()];
+        let mut series: Vec<(f64, f64)> = drawn
+            .iter()
+            .filter(|p| p.solver == *solver)
+            .map(|p| (p.wall_s, p.error))
+            .collect();
+        series.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let line = chart
+            .draw_series(LineSeries::new(series.clone(), colour.stroke_width(2)))
+            .map_err(e)?;
+        if fonts {
+            line.label(*solver).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+        }
+        chart
+            .draw_series(series.iter().map(|&p| Circle::new(p, 4, colour.filled())))
+            .map_err(e)?;
+    }
+    if fonts {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+    }
+    Ok(())
+}
