@@ -198,7 +198,7 @@ pub fn write(points: &[ChartPoint], dir: &Path, name: &str) -> Result<Vec<PathBu
 
 /// Registers a system sans-serif font for the chart's text; without one the chart is drawn
 /// without labels.
-fn fonts_available() -> bool {
+pub(crate) fn fonts_available() -> bool {
     static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *FONT.get_or_init(|| {
         let candidates = [

@@ -8,6 +8,7 @@ pub mod chart;
 pub mod demo;
 pub mod references;
 pub mod scene;
+pub mod stability;
 
 pub use weft_core as core;
 pub use weft_exporters as exporters;

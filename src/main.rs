@@ -26,6 +26,22 @@ enum Command {
     Bench(BenchArgs),
     /// Chart error against wall time for every solver on a reference scene (CSV, JSON, SVG, PNG).
     Chart(ChartArgs),
+    /// Map where each solver is stable, inaccurate or explodes, over stiffness and time step.
+    Stability(StabilityArgs),
+}
+
+#[derive(Args)]
+struct StabilityArgs {
+    /// Comma-separated solvers to map.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "explicit,implicit,xpbd,vbd"
+    )]
+    solvers: Vec<String>,
+    /// Output folder.
+    #[arg(short, long, default_value = "stability")]
+    output: PathBuf,
 }
 
 #[derive(Args)]
@@ -155,6 +171,7 @@ fn run() -> Result<()> {
         Command::Bake(a) => bake_command(a),
         Command::Bench(a) => bench_command(a),
         Command::Chart(a) => chart_command(a),
+        Command::Stability(a) => stability_command(a),
     }
 }
 
@@ -293,6 +310,26 @@ fn chart_command(a: ChartArgs) -> Result<()> {
     }
     let name = format!("{}_{}", a.scene, a.subdivisions);
     for f in weft::chart::write(&points, &a.output, &name)? {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+fn stability_command(a: StabilityArgs) -> Result<()> {
+    let methods = parse_methods(&a.solvers)?;
+    let cells = weft::stability::run(&methods);
+    println!("largest step that does not explode (s), by stretch stiffness:");
+    for m in &methods {
+        let line: Vec<String> = weft::stability::boundaries(&cells, m.name())
+            .iter()
+            .map(|(k, h)| match h {
+                Some(h) => format!("k={k:.0e}: {h:.1e}"),
+                None => format!("k={k:.0e}: none"),
+            })
+            .collect();
+        println!("{:>9}  {}", m.name(), line.join("  "));
+    }
+    for f in weft::stability::write(&cells, &a.output)? {
         println!("wrote {}", f.display());
     }
     Ok(())

@@ -62,3 +62,105 @@ pub fn drag(air: &Air, area_normal: &Vec3, v: &Vec3) -> (f64, Vec3) {
     let c = (0.5 * air.density * air.drag_coefficient * v.dot(&n).abs() + air.viscosity) * area;
     (c, n)
 }
+
+/// The elastic energy of every spring, hinge and shear element at `x`, J.
+pub fn elastic_energy(model: &ClothModel, x: &[Vec3]) -> f64 {
+    let mut e = 0.0;
+    for s in [&model.stretch, &model.bend_springs] {
+        for i in 0..s.len() {
+            let l = (x[s.b[i] as usize] - x[s.a[i] as usize]).norm();
+            e += 0.5 * s.stiffness[i] * (l - s.rest_length[i]).powi(2);
+        }
+    }
+    for i in 0..model.hinges.v.len() {
+        let p = model.hinges.v[i].map(|j| x[j as usize]);
+        let d = elements::hinge_excess(crate::hinge::angle(&p), model.hinges.rest_angle[i]);
+        e += 0.5 * model.hinges.stiffness[i] * d * d;
+    }
+    for t in 0..model.shear.v.len() {
+        let (c, _) = elements::shear_condition(&model.shear, t, x);
+        e += 0.5 * model.shear.stiffness[t] * c * c;
+    }
+    e
+}
+
+/// Kinetic, gravitational (against `gravity`, zero at the origin) and elastic energy, J.
+pub fn total_energy(model: &ClothModel, x: &[Vec3], v: &[Vec3], gravity: &Vec3) -> f64 {
+    let mut e = elastic_energy(model, x);
+    for ((x, v), m) in x.iter().zip(v).zip(&model.lumped_mass) {
+        e += m * (0.5 * v.norm_squared() - gravity.dot(x));
+    }
+    e
+}
+
+/// K v for the stiffness at `x` (the PSD part, as the implicit solver uses), into `out`.
+pub fn stiffness_times(model: &ClothModel, x: &[Vec3], v: &[Vec3], out: &mut [Vec3]) {
+    out.iter_mut().for_each(|o| *o = Vec3::zeros());
+    for s in [&model.stretch, &model.bend_springs] {
+        for i in 0..s.len() {
+            let (a, b) = (s.a[i] as usize, s.b[i] as usize);
+            let (_, ke) = elements::spring(s, i, x);
+            let f = ke * (v[a] - v[b]);
+            out[a] += f;
+            out[b] -= f;
+        }
+    }
+    for i in 0..model.hinges.v.len() {
+        let (_, g, k) = elements::hinge(&model.hinges, i, x);
+        let vs = model.hinges.v[i].map(|j| j as usize);
+        let rate: f64 = (0..4).map(|a| g[a].dot(&v[vs[a]])).sum();
+        for a in 0..4 {
+            out[vs[a]] += g[a] * (k * rate);
+        }
+    }
+    for t in 0..model.shear.v.len() {
+        let (_, g, k) = elements::shear(&model.shear, t, x);
+        let vs = model.shear.v[t].map(|j| j as usize);
+        let rate: f64 = (0..3).map(|a| g[a].dot(&v[vs[a]])).sum();
+        for a in 0..3 {
+            out[vs[a]] += g[a] * (k * rate);
+        }
+    }
+}
+
+/// The highest angular frequency of the free (unpinned) particles, √λ_max(M⁻¹K) at `x`, by
+/// power iteration, rad/s.
+pub fn highest_frequency(model: &ClothModel, x: &[Vec3]) -> f64 {
+    let n = model.particle_count();
+    // A fixed, uneven start so no mode is missed by symmetry.
+    let mut v: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let s = (i as f64 * 0.618_033_988_75).fract();
+            Vec3::new(s - 0.5, (s * 7.0).fract() - 0.5, (s * 13.0).fract() - 0.5)
+        })
+        .collect();
+    let mut kv = vec![Vec3::zeros(); n];
+    let mut lambda = 0.0;
+    for _ in 0..500 {
+        for (vi, &p) in v.iter_mut().zip(&model.pinned) {
+            if p {
+                *vi = Vec3::zeros();
+            }
+        }
+        stiffness_times(model, x, &v, &mut kv);
+        // w = M⁻¹ K v; λ ≈ (vᵀ K v) / (vᵀ M v) on the iterate.
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..n {
+            num += v[i].dot(&kv[i]);
+            den += model.lumped_mass[i] * v[i].norm_squared();
+        }
+        lambda = num / den;
+        let mut norm = 0.0;
+        for i in 0..n {
+            v[i] = if model.pinned[i] {
+                Vec3::zeros()
+            } else {
+                kv[i] / model.lumped_mass[i]
+            };
+            norm += v[i].norm_squared();
+        }
+        let norm = norm.sqrt();
+        v.iter_mut().for_each(|x| *x /= norm);
+    }
+    lambda.sqrt()
+}

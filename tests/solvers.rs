@@ -1,0 +1,162 @@
+//! The four solvers against what theory says about them: accuracy references (catenary,
+//! elastica cantilever, static stretch, free fall) and stability where each method fails.
+
+use weft::references;
+use weft::stability::{sheet_model, swing};
+use weft_core::forces::{highest_frequency, total_energy};
+use weft_core::solver::Air;
+use weft_core::{Method, SolverSettings, Vec3, World};
+
+fn settings(method: Method, substeps: usize, iterations: usize) -> SolverSettings {
+    SolverSettings {
+        method,
+        substeps,
+        iterations,
+        ..Default::default()
+    }
+}
+
+/// The implicit solver at its defaults meets every reference.
+#[test]
+fn implicit_meets_the_references() {
+    let s = SolverSettings::default();
+    let fall = references::free_fall(&s, 8).unwrap();
+    assert!(fall.relative_error < 1e-6, "{fall:?}");
+    let sag = references::catenary(&s, 40, 1.2).unwrap();
+    assert!(sag.relative_error < 0.01, "{sag:?}");
+    let sag = references::catenary(&s, 40, 1.5).unwrap();
+    assert!(sag.relative_error < 0.01, "{sag:?}");
+    let stretch = references::static_stretch(&s, 40).unwrap();
+    assert!(stretch.relative_error < 0.02, "{stretch:?}");
+    // The cantilever converges to the elastica as the strip is refined; 3 % from 40 segments on.
+    let tips: Vec<_> = [40, 80]
+        .map(|n| references::cantilever(&s, n).unwrap())
+        .into_iter()
+        .collect();
+    for t in &tips {
+        assert!(t.relative_error < 0.03, "{t:?}");
+    }
+}
+
+/// XPBD and VBD are exact in free fall up to backward Euler's O(h) position error (h / t), and
+/// XPBD meets the catenary with enough substeps.
+#[test]
+fn position_based_solvers_fall_and_hang() {
+    for method in [Method::Xpbd, Method::Vbd] {
+        let s = settings(method, 16, 10);
+        let fall = references::free_fall(&s, 8).unwrap();
+        let h_over_t = (1.0 / 25.0 / 16.0) / 2.0;
+        assert!(
+            (fall.relative_error - h_over_t).abs() < 0.1 * h_over_t,
+            "{method:?}: {fall:?}"
+        );
+    }
+    let sag = references::catenary(&settings(Method::Xpbd, 128, 10), 20, 1.2).unwrap();
+    assert!(sag.relative_error < 0.01, "{sag:?}");
+}
+
+/// Explicit Euler: free fall with symplectic Euler's O(h) error.
+#[test]
+fn explicit_falls() {
+    let s = settings(Method::Explicit, 64, 1);
+    let fall = references::free_fall(&s, 8).unwrap();
+    let h_over_t = (1.0 / 25.0 / 64.0) / 2.0;
+    assert!(
+        (fall.relative_error - h_over_t).abs() < 0.1 * h_over_t,
+        "{fall:?}"
+    );
+}
+
+/// Explicit Euler's stability boundary is the analytic 2/ω_max (within 20 %), and a step above
+/// it is caught as unstable with a remedy.
+#[test]
+fn explicit_euler_fails_where_theory_says() {
+    let model = sheet_model(1e4, 0.0);
+    let omega = highest_frequency(&model, &model.rest_positions);
+    let analytic = 2.0 / omega;
+    // The fewest substeps per 40 ms frame that do not explode, by bisection.
+    let stable = |s: usize| swing(&model, &settings(Method::Explicit, s, 1)).is_ok();
+    let (mut lo, mut hi) = (1usize, 4096usize);
+    assert!(stable(hi) && !stable(lo));
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if stable(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let boundary = 0.04 / hi as f64;
+    eprintln!("explicit: largest stable step {boundary:.3e} s, 2/ω = {analytic:.3e} s");
+    assert!(
+        (boundary - analytic).abs() < 0.2 * analytic,
+        "largest stable step {boundary:.3e} s, 2/ω = {analytic:.3e} s"
+    );
+    // The estimate the remedy uses is on the safe side.
+    assert!(weft_core::solver::explicit::stable_step(&model) <= boundary * 1.05);
+    // A step half again above the boundary fails, and says what to do.
+    let above = (0.04 / (1.5 * analytic)).floor() as usize;
+    let err = swing(&model, &settings(Method::Explicit, above.max(1), 1)).unwrap_err();
+    assert!(!err.is_empty());
+    let mut w = World::new(
+        Vec3::new(0.0, -9.81, 0.0),
+        vec![],
+        settings(Method::Explicit, above.max(1), 1),
+    );
+    w.air = Air::vacuum();
+    w.add_cloth("sheet", model.clone());
+    let e = (0..10)
+        .find_map(|_| w.step_frame(0.04).err())
+        .expect("unstable");
+    assert!(e.remedy.contains("substeps to at least"), "{}", e.remedy);
+}
+
+/// XPBD with too few iterations is softer than its stiffness says: the hanging strip stretches
+/// several times further than with converged iterations.
+#[test]
+fn xpbd_with_few_iterations_is_soft() {
+    let few = references::static_stretch(&settings(Method::Xpbd, 4, 1), 10).unwrap();
+    let many = references::static_stretch(&settings(Method::Xpbd, 4, 200), 10).unwrap();
+    eprintln!(
+        "xpbd stretch: 1 iteration {:.3e} m, 200 iterations {:.3e} m, expected {:.3e} m",
+        few.measured, many.measured, many.expected
+    );
+    assert!(
+        few.measured > 3.0 * many.measured,
+        "{} vs {}",
+        few.measured,
+        many.measured
+    );
+    assert!(many.relative_error < 0.1, "{many:?}");
+}
+
+/// Energy: implicit Euler loses it (its numerical damping), explicit Euler below its limit keeps
+/// it. An undamped sheet swings from horizontal for 0.4 s.
+#[test]
+fn implicit_euler_loses_energy_and_explicit_keeps_it() {
+    let model = sheet_model(1e3, 0.0);
+    let g = Vec3::new(0.0, -9.81, 0.0);
+    let drift = |method: Method, substeps: usize| {
+        let mut w = World::new(g, vec![], settings(method, substeps, 10));
+        w.air = Air::vacuum();
+        w.add_cloth("sheet", model.clone());
+        let c = &w.cloths[0];
+        let e0 = total_energy(&c.model, &c.state.positions, &c.state.velocities, &g);
+        for _ in 0..10 {
+            w.step_frame(0.04).unwrap();
+        }
+        let c = &w.cloths[0];
+        (total_energy(&c.model, &c.state.positions, &c.state.velocities, &g) - e0)
+            / (c.model.total_mass() * 9.81 * 0.5)
+    };
+    let implicit = drift(Method::Implicit, 4);
+    let explicit = drift(Method::Explicit, 200);
+    eprintln!(
+        "energy drift over the swing (of m g L): implicit {implicit:.4}, explicit {explicit:.4}"
+    );
+    assert!(implicit < -0.01, "implicit {implicit}");
+    assert!(
+        explicit.abs() < implicit.abs() / 5.0,
+        "explicit {explicit}, implicit {implicit}"
+    );
+}
