@@ -160,3 +160,41 @@ fn implicit_euler_loses_energy_and_explicit_keeps_it() {
         "explicit {explicit}, implicit {implicit}"
     );
 }
+
+/// The same scene, solver and thread count give the same bits; so do different thread counts
+/// (every parallel reduction runs in a fixed order, VBD colours are independent).
+#[test]
+fn every_solver_is_deterministic_across_thread_counts() {
+    // Big enough (4225 particles) that the parallel paths do split the work.
+    let run = |method: Method, n: usize, substeps: usize, threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let (mut scene, mesh) = weft::demo::tablecloth(n).unwrap();
+            scene.solver = settings(method, substeps, 10);
+            let loaded = scene.build(vec![mesh]).unwrap();
+            let mut w = weft::bake::world(&loaded);
+            // Past the first contact (frame 6).
+            for _ in 0..8 {
+                w.step_frame(0.04).unwrap();
+            }
+            w.cloths[0].state.positions.clone()
+        })
+    };
+    for (method, n, substeps) in [
+        (Method::Implicit, 64, 8),
+        (Method::Vbd, 64, 4),
+        (Method::Xpbd, 10, 16),
+        (Method::Explicit, 10, 300),
+    ] {
+        let one = run(method, n, substeps, 1);
+        assert_eq!(one, run(method, n, substeps, 1), "{method:?} run to run");
+        assert_eq!(
+            one,
+            run(method, n, substeps, 2),
+            "{method:?} 1 vs 2 threads"
+        );
+    }
+}
