@@ -55,6 +55,9 @@ pub fn ladder(method: Method, stable_substeps: usize) -> Vec<SolverSettings> {
         Method::Vbd => [(4, 10), (8, 10), (16, 10), (32, 20), (64, 20)]
             .map(|(s, i)| with(s, i))
             .to_vec(),
+        Method::Rapier => [(1, 4), (2, 4), (4, 4), (8, 8), (16, 8)]
+            .map(|(s, i)| with(s, i))
+            .to_vec(),
         Method::Explicit => [1.1, 2.0, 4.0]
             .map(|f| with((stable_substeps as f64 * f).ceil() as usize, 1))
             .to_vec(),
@@ -217,11 +220,12 @@ pub(crate) fn fonts_available() -> bool {
     })
 }
 
-const COLOURS: [RGBColor; 4] = [
+const COLOURS: [RGBColor; 5] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
+    RGBColor(127, 127, 127),
 ];
 
 fn draw<DB: DrawingBackend>(

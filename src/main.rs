@@ -66,7 +66,7 @@ struct ChartArgs {
 
 #[derive(Args)]
 struct SolverArgs {
-    /// Solver method: explicit, implicit, xpbd or vbd.
+    /// Solver method: explicit, implicit, xpbd, vbd, or rapier (the peer).
     #[arg(long)]
     solver: Option<String>,
     /// Substeps per frame.

@@ -43,6 +43,8 @@ pub struct Collider {
     pub friction: Option<f64>,
     /// Extra distance kept off this surface, added to the cloth's own thickness, m.
     pub thickness: f64,
+    translation: Vec3,
+    rotation: Vec3,
     parry: Arc<dyn Shape>,
     pose: Pose,
     aabb: Aabb,
@@ -85,10 +87,22 @@ impl Collider {
             shape,
             friction: None,
             thickness: 0.0,
+            translation,
+            rotation,
             parry,
             pose,
             aabb,
         }
+    }
+
+    /// Where the shape's frame sits, m.
+    pub fn translation(&self) -> Vec3 {
+        self.translation
+    }
+
+    /// The shape frame's rotation as axis × angle, rad.
+    pub fn rotation(&self) -> Vec3 {
+        self.rotation
     }
 
     pub fn with_friction(mut self, friction: f64) -> Self {

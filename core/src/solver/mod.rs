@@ -3,11 +3,13 @@
 
 pub mod explicit;
 mod implicit;
+mod rapier_peer;
 pub mod vbd;
 mod xpbd;
 
 pub use explicit::ExplicitEuler;
 pub use implicit::ImplicitEuler;
+pub use rapier_peer::RapierCloth;
 pub use vbd::VertexBlockDescent;
 pub use xpbd::Xpbd;
 
@@ -110,14 +112,17 @@ pub enum Method {
     Xpbd,
     /// Vertex block descent, `iterations` coloured sweeps of per-vertex Newton steps per substep.
     Vbd,
+    /// The peer: rapier3d's own soft-body cloth, `iterations` solver iterations per substep.
+    Rapier,
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [
+    pub const ALL: [Method; 5] = [
         Method::Explicit,
         Method::Implicit,
         Method::Xpbd,
         Method::Vbd,
+        Method::Rapier,
     ];
 
     pub fn name(self) -> &'static str {
@@ -126,6 +131,7 @@ impl Method {
             Method::Implicit => "implicit",
             Method::Xpbd => "xpbd",
             Method::Vbd => "vbd",
+            Method::Rapier => "rapier",
         }
     }
 
@@ -174,6 +180,7 @@ impl SolverSettings {
             Method::Explicit => Box::new(ExplicitEuler::new(model)),
             Method::Xpbd => Box::new(Xpbd::new(model, self.iterations)),
             Method::Vbd => Box::new(VertexBlockDescent::new(model, self.iterations)),
+            Method::Rapier => Box::new(RapierCloth::new(self.iterations)),
             Method::Implicit => Box::new(ImplicitEuler::new(
                 model,
                 self.tolerance,
