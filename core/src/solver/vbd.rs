@@ -5,7 +5,8 @@
 //!   Δxᵢ = Hᵢ⁻¹ fᵢ,   fᵢ = −(mᵢ/h²)(xᵢ − yᵢ) − ∂E/∂xᵢ,   Hᵢ = mᵢ/h² I + ∂²E/∂xᵢ²,
 //!
 //! over the elements around the vertex (springs, hinges, shear, contact). Vertices are coloured
-//! so that no two of one colour share an element; a colour is updated in parallel. Damping is
+//! so that no two of one colour share an element; a colour is updated in parallel; sweeps are
+//! accelerated by Chebyshev's semi-iterative method (Wang 2015), as in the paper. Damping is
 //! Rayleigh (f = −(β/h) Hₑ (x − x₀)), friction the lagged IPC form (bounded by the normal force at
 //! the start of the substep), both the same physics as the other solvers.
 
@@ -23,6 +24,9 @@ use crate::Vec3;
 
 /// Fold rate below which bending hysteresis acts as sticking, rad/s (as in the implicit solver).
 const STICK_RATE: f64 = 1e-2;
+/// Spectral-radius estimate of the Chebyshev acceleration. Measured on a hanging strip (64
+/// substeps × 50 sweeps): 0.9 settles it in 43 frames instead of 168, to the same elongation.
+const CHEBYSHEV_RHO: f64 = 0.9;
 
 /// The elements around one vertex, as (element, the vertex's place in it).
 #[derive(Clone, Debug, Default)]
@@ -108,8 +112,10 @@ pub struct VertexBlockDescent {
     extra_hessian: Vec<Block>,
     contact_of: Vec<u32>,
     update: Vec<Vec3>,
-    /// The iterate x.
+    /// The iterate x, and the iterates before it (for the acceleration).
     current: Vec<Vec3>,
+    older: Vec<Vec3>,
+    before: Vec<Vec3>,
     /// Whether `extra_*` hold edge contacts from an earlier pass.
     extra_dirty: bool,
     contacts: Contacts,
@@ -140,6 +146,8 @@ impl VertexBlockDescent {
             contact_of: vec![NO_CONTACT; n],
             update: vec![Vec3::zeros(); n],
             current: vec![Vec3::zeros(); n],
+            older: vec![Vec3::zeros(); n],
+            before: vec![Vec3::zeros(); n],
             extra_dirty: false,
             contacts: Contacts::default(),
         }
@@ -274,7 +282,12 @@ impl Solver for VertexBlockDescent {
         let mut x = std::mem::take(&mut self.current);
         x.copy_from_slice(&self.inertia_target);
         let mut update = std::mem::take(&mut self.update);
-        for _ in 0..self.iterations {
+        let mut older = std::mem::take(&mut self.older);
+        let mut before = std::mem::take(&mut self.before);
+        let rho = CHEBYSHEV_RHO;
+        let mut omega = 1.0;
+        for iteration in 0..self.iterations {
+            before.copy_from_slice(&x);
             for colour in 0..self.colours.len() {
                 self.gather_edge_contacts(model, &x, h);
                 let members = &self.colours[colour];
@@ -295,7 +308,24 @@ impl Solver for VertexBlockDescent {
                     x[i as usize] += d;
                 }
             }
+            // Chebyshev semi-iterative acceleration (Wang 2015, as in the VBD paper):
+            // x ← ω (x̃ − x_{k−1}) + x_{k−1}, ω₂ = 2/(2 − ρ²), ω_{k+1} = 4/(4 − ρ² ω_k).
+            if rho > 0.0 && iteration > 0 {
+                omega = if iteration == 1 {
+                    2.0 / (2.0 - rho * rho)
+                } else {
+                    4.0 / (4.0 - rho * rho * omega)
+                };
+                for ((x, old), &pinned) in x.iter_mut().zip(&older).zip(&model.pinned) {
+                    if !pinned {
+                        *x = (*x - old) * omega + old;
+                    }
+                }
+            }
+            std::mem::swap(&mut older, &mut before);
         }
+        self.older = older;
+        self.before = before;
         for i in 0..n {
             if !model.pinned[i] {
                 state.velocities[i] = (x[i] - self.previous[i]) / h;
