@@ -64,6 +64,31 @@ pub fn ladder(method: Method, stable_substeps: usize) -> Vec<SolverSettings> {
     }
 }
 
+/// Explicit Euler is not charted where it would need more substeps per frame than this.
+pub const EXPLICIT_SUBSTEP_LIMIT: usize = 5000;
+
+/// A point for a solver that was not run, saying why.
+fn skipped(
+    scene: &str,
+    method: Method,
+    subdivisions: usize,
+    substeps: usize,
+    why: String,
+) -> ChartPoint {
+    ChartPoint {
+        scene: scene.into(),
+        solver: method.name().into(),
+        subdivisions,
+        substeps,
+        iterations: 1,
+        wall_s: f64::NAN,
+        error: f64::NAN,
+        drape_coefficient: None,
+        drape_error: None,
+        unstable: Some(why),
+    }
+}
+
 /// Runs the chart of `scene` at `subdivisions` for `methods`.
 pub fn run(scene: &str, methods: &[Method], subdivisions: usize) -> Result<Vec<ChartPoint>> {
     let frame_time = 1.0 / 25.0;
@@ -82,7 +107,18 @@ pub fn run(scene: &str, methods: &[Method], subdivisions: usize) -> Result<Vec<C
                 Default::default(),
             )?;
             for &method in methods {
-                for settings in ladder(method, stable(&model)) {
+                let needed = stable(&model);
+                if method == Method::Explicit && needed > EXPLICIT_SUBSTEP_LIMIT {
+                    points.push(skipped(
+                        scene,
+                        method,
+                        subdivisions,
+                        needed,
+                        format!("not run: explicit Euler needs {needed} substeps per frame here"),
+                    ));
+                    continue;
+                }
+                for settings in ladder(method, needed) {
                     let (r, x) = bench::tablecloth_with_positions(subdivisions, |s| {
                         s.solver = settings.clone();
                     })?;
@@ -106,7 +142,18 @@ pub fn run(scene: &str, methods: &[Method], subdivisions: usize) -> Result<Vec<C
         "cantilever" | "catenary" => {
             let model = references::model(scene, subdivisions)?;
             for &method in methods {
-                for settings in ladder(method, stable(&model)) {
+                let needed = stable(&model);
+                if method == Method::Explicit && needed > EXPLICIT_SUBSTEP_LIMIT {
+                    points.push(skipped(
+                        scene,
+                        method,
+                        subdivisions,
+                        needed,
+                        format!("not run: explicit Euler needs {needed} substeps per frame here"),
+                    ));
+                    continue;
+                }
+                for settings in ladder(method, needed) {
                     let (wall_s, error, unstable) =
                         match references::run(scene, &settings, subdivisions) {
                             Ok(o) => (o.wall_s, o.relative_error, None),

@@ -36,7 +36,7 @@ struct StabilityArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "explicit,implicit,xpbd,vbd"
+        default_value = "explicit,implicit,xpbd,vbd,rapier"
     )]
     solvers: Vec<String>,
     /// Output folder.
@@ -56,7 +56,7 @@ struct ChartArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "explicit,implicit,xpbd,vbd"
+        default_value = "explicit,implicit,xpbd,vbd,rapier"
     )]
     solvers: Vec<String>,
     /// Output folder.
