@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use weft_core::{Vec3, World};
+use weft_exporters::mdd::MddWriter;
 use weft_exporters::pc2::Pc2Writer;
 use weft_exporters::{in_file_order, obj};
 
@@ -39,18 +40,17 @@ pub struct BakeReport {
 }
 
 /// Simulates the scene and writes, per cloth, the rest mesh (`NAME_rest.obj`), and the caches the
-/// scene's output asks for (`NAME.pc2`: frame 0 = rest, then one sample per frame; an OBJ per
-/// frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
+/// scene's output asks for (`NAME.pc2` and `NAME.mdd`: frame 0 = rest, then one sample per
+/// frame; an OBJ per frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
 pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeReport> {
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     let formats = &loaded.scene.output.formats;
-    let (want_pc2, want_obj) = (
-        formats.iter().any(|f| f == "pc2"),
-        formats.iter().any(|f| f == "obj"),
-    );
+    let want = |name: &str| formats.iter().any(|f| f == name);
+    let (want_pc2, want_mdd, want_obj) = (want("pc2"), want("mdd"), want("obj"));
     let mut files = Vec::new();
     let mut pc2 = Vec::new();
+    let mut mdd = Vec::new();
     for c in &loaded.cloths {
         let rest = in_file_order(&c.model.rest_positions, &c.imported.file_to_sim);
         let path = out.join(format!("{}_rest.obj", c.name));
@@ -66,6 +66,13 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             let mut w = Pc2Writer::create(&path, rest.len(), 0.0, 1.0)?;
             w.write_frame(&rest)?;
             pc2.push(w);
+            files.push(path);
+        }
+        if want_mdd {
+            let path = out.join(format!("{}.mdd", c.name));
+            let mut w = MddWriter::create(&path, rest.len())?;
+            w.write_frame(0.0, &rest)?;
+            mdd.push(w);
             files.push(path);
         }
         if want_obj {
@@ -110,6 +117,9 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             if want_pc2 {
                 pc2[k].write_frame(&x)?;
             }
+            if want_mdd {
+                mdd[k].write_frame((frame as f64 * dt) as f32, &x)?;
+            }
             if want_obj {
                 let path = out
                     .join(format!("{}_obj", lc.name))
@@ -126,6 +136,9 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     }
     bar.finish_and_clear();
     for w in pc2 {
+        w.finish()?;
+    }
+    for w in mdd {
         w.finish()?;
     }
     result.map(|_| BakeReport { frames, files })

@@ -4,6 +4,7 @@
 
 pub mod bake;
 pub mod bench;
+pub mod caches;
 pub mod chart;
 pub mod demo;
 pub mod references;

@@ -28,6 +28,34 @@ enum Command {
     Chart(ChartArgs),
     /// Map where each solver is stable, inaccurate or explodes, over stiffness and time step.
     Stability(StabilityArgs),
+    /// Print what a cache (PC2, MDD) or a mesh (OBJ, glTF) holds.
+    Inspect(InspectArgs),
+    /// Turn one cache format into another (PC2, MDD, or a folder of OBJ frames).
+    Convert(ConvertArgs),
+}
+
+#[derive(Args)]
+struct InspectArgs {
+    /// The files to describe.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Frames per second, to turn PC2 frame numbers into times.
+    #[arg(long, default_value_t = 25.0)]
+    fps: f64,
+}
+
+#[derive(Args)]
+struct ConvertArgs {
+    /// The cache to read (.pc2 or .mdd).
+    input: PathBuf,
+    /// The cache to write (.pc2, .mdd, or a folder name for an OBJ per frame).
+    output: PathBuf,
+    /// The rest mesh the cache plays on: its vertex count is checked, and its faces go into OBJ frames.
+    #[arg(long)]
+    rest: Option<PathBuf>,
+    /// Frames per second, to turn PC2 frame numbers into times and back.
+    #[arg(long, default_value_t = 25.0)]
+    fps: f64,
 }
 
 #[derive(Args)]
@@ -133,6 +161,9 @@ struct BakeArgs {
     /// Frames to simulate (overrides the scene).
     #[arg(long)]
     frames: Option<usize>,
+    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, or all.
+    #[arg(long, value_delimiter = ',')]
+    format: Option<Vec<String>>,
     #[command(flatten)]
     solver: SolverArgs,
 }
@@ -172,6 +203,13 @@ fn run() -> Result<()> {
         Command::Bench(a) => bench_command(a),
         Command::Chart(a) => chart_command(a),
         Command::Stability(a) => stability_command(a),
+        Command::Inspect(a) => {
+            for f in &a.files {
+                println!("{}", weft::caches::describe(f, a.fps)?);
+            }
+            Ok(())
+        }
+        Command::Convert(a) => convert_command(a),
     }
 }
 
@@ -189,6 +227,18 @@ fn bake_command(a: BakeArgs) -> Result<()> {
     a.solver.apply(&mut loaded.scene)?;
     if let Some(f) = a.frames {
         loaded.scene.frames = f;
+    }
+    if let Some(formats) = &a.format {
+        let known = weft::scene::FORMATS;
+        let mut chosen = Vec::new();
+        for f in formats {
+            match f.as_str() {
+                "all" => chosen.extend(known.iter().map(|k| k.to_string())),
+                f if known.contains(&f) => chosen.push(f.to_string()),
+                f => bail!("unknown --format `{f}` (known: {}, all)", known.join(", ")),
+            }
+        }
+        loaded.scene.output.formats = chosen;
     }
     // Solvers are built from the settings when the world is made, so overrides apply here.
     let started = std::time::Instant::now();
@@ -332,5 +382,37 @@ fn stability_command(a: StabilityArgs) -> Result<()> {
     for f in weft::stability::write(&cells, &a.output)? {
         println!("wrote {}", f.display());
     }
+    Ok(())
+}
+
+fn convert_command(a: ConvertArgs) -> Result<()> {
+    if !(a.fps.is_finite() && a.fps > 0.0) {
+        bail!("--fps must be positive");
+    }
+    let cache = weft::caches::read(&a.input, a.fps)?;
+    let rest = a.rest.as_deref().map(weft_importers::load).transpose()?;
+    if let (Some(mesh), Some(path)) = (&rest, &a.rest) {
+        if mesh.file_to_sim.len() != cache.vertices {
+            bail!(
+                "{} has {} vertices, but the rest mesh {} has {}: the cache was not baked for this mesh",
+                a.input.display(),
+                cache.vertices,
+                path.display(),
+                mesh.file_to_sim.len()
+            );
+        }
+    }
+    weft::caches::write(
+        &a.output,
+        &cache,
+        a.fps,
+        rest.as_ref().map(|m| &m.file_faces[..]),
+    )?;
+    println!(
+        "wrote {} ({} vertices, {} frames)",
+        a.output.display(),
+        cache.vertices,
+        cache.frames.len()
+    );
     Ok(())
 }

@@ -34,6 +34,9 @@ pub struct Scene {
     pub colliders: Vec<ColliderSpec>,
 }
 
+/// The cache formats a bake can write.
+pub const FORMATS: &[&str] = &["pc2", "mdd", "obj"];
+
 mod defaults {
     pub fn frames() -> usize {
         100
@@ -52,7 +55,7 @@ mod defaults {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
-    /// Cache formats besides the rest mesh: "pc2", "obj" (an OBJ per frame).
+    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame).
     #[serde(default = "defaults::formats")]
     pub formats: Vec<String>,
 }
@@ -228,10 +231,11 @@ impl Scene {
             bail!("{}: the scene has no [[cloth]]", file.display());
         }
         for f in &scene.output.formats {
-            if !matches!(f.as_str(), "pc2" | "obj") {
+            if !FORMATS.contains(&f.as_str()) {
                 bail!(
-                    "{}: unknown output format `{f}` (known: pc2, obj)",
-                    file.display()
+                    "{}: unknown output format `{f}` (known: {})",
+                    file.display(),
+                    FORMATS.join(", ")
                 );
             }
         }

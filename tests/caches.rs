@@ -1,0 +1,58 @@
+//! Caches: every format a bake writes holds the same frames in the file's vertex order, and
+//! converting between formats is lossless (float32).
+
+use weft::caches;
+use weft::{bake, demo};
+
+#[test]
+fn every_format_holds_the_same_frames_and_converts_losslessly() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut loaded = demo::load("tablecloth", 6).unwrap();
+    loaded.scene.frames = 4;
+    loaded.scene.output.formats = weft::scene::FORMATS.iter().map(|f| f.to_string()).collect();
+    let out = dir.path().join("out");
+    bake::bake(&loaded, &out, false).unwrap();
+    let pc2 = caches::read(&out.join("tablecloth.pc2"), 25.0).unwrap();
+    let mdd = caches::read(&out.join("tablecloth.mdd"), 25.0).unwrap();
+    assert_eq!(pc2, mdd, "PC2 and MDD hold the same frames and times");
+    assert_eq!((pc2.vertices, pc2.frames.len()), (49, 5));
+    assert_eq!(pc2.times, vec![0.0, 0.04, 0.08, 0.12, 0.16]);
+    // The OBJ frames say the same, to the digits OBJ keeps.
+    for (k, frame) in pc2.frames.iter().enumerate() {
+        let obj = weft_importers::load(
+            &out.join("tablecloth_obj")
+                .join(weft_exporters::obj::frame_name("tablecloth", k)),
+        )
+        .unwrap();
+        for (p, q) in obj.mesh.positions.iter().zip(frame) {
+            assert!((p.x as f32 - q[0]).abs() < 1e-6 && (p.y as f32 - q[1]).abs() < 1e-6);
+        }
+    }
+    // Round trips between formats are exact.
+    for (from, to) in [("tablecloth.pc2", "a.mdd"), ("tablecloth.mdd", "b.pc2")] {
+        let c = caches::read(&out.join(from), 25.0).unwrap();
+        caches::write(&out.join(to), &c, 25.0, None).unwrap();
+        assert_eq!(
+            caches::read(&out.join(to), 25.0).unwrap(),
+            c,
+            "{from} → {to}"
+        );
+    }
+    // An OBJ sequence needs the rest mesh's faces.
+    let err = caches::write(&out.join("seq"), &pc2, 25.0, None).unwrap_err();
+    assert!(err.to_string().contains("--rest"), "{err}");
+    // Bad input names the file and what is wrong.
+    let bytes = std::fs::read(out.join("tablecloth.mdd")).unwrap();
+    std::fs::write(out.join("cut.mdd"), &bytes[..bytes.len() - 7]).unwrap();
+    let err = caches::read(&out.join("cut.mdd"), 25.0)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("cut.mdd") && err.contains("truncated"),
+        "{err}"
+    );
+    let err = caches::describe(&out.join("missing.pc2"), 25.0)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("missing.pc2"), "{err}");
+}
