@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use weft_core::{Vec3, World};
 use weft_exporters::mdd::MddWriter;
 use weft_exporters::pc2::Pc2Writer;
+use weft_exporters::usd::UsdWriter;
 use weft_exporters::{in_file_order, obj};
 
 use crate::scene::LoadedScene;
@@ -40,17 +41,19 @@ pub struct BakeReport {
 }
 
 /// Simulates the scene and writes, per cloth, the rest mesh (`NAME_rest.obj`), and the caches the
-/// scene's output asks for (`NAME.pc2` and `NAME.mdd`: frame 0 = rest, then one sample per
-/// frame; an OBJ per frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
+/// scene's output asks for (`NAME.pc2`, `NAME.mdd`, `NAME.usda`: frame 0 = rest, then one
+/// sample per frame; an OBJ per frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
 pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeReport> {
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     let formats = &loaded.scene.output.formats;
     let want = |name: &str| formats.iter().any(|f| f == name);
-    let (want_pc2, want_mdd, want_obj) = (want("pc2"), want("mdd"), want("obj"));
+    let (want_pc2, want_mdd, want_obj, want_usd) =
+        (want("pc2"), want("mdd"), want("obj"), want("usd"));
     let mut files = Vec::new();
     let mut pc2 = Vec::new();
     let mut mdd = Vec::new();
+    let mut usd = Vec::new();
     for c in &loaded.cloths {
         let rest = in_file_order(&c.model.rest_positions, &c.imported.file_to_sim);
         let path = out.join(format!("{}_rest.obj", c.name));
@@ -73,6 +76,21 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             let mut w = MddWriter::create(&path, rest.len())?;
             w.write_frame(0.0, &rest)?;
             mdd.push(w);
+            files.push(path);
+        }
+        if want_usd {
+            let path = out.join(format!("{}.usda", c.name));
+            let mut w = UsdWriter::create(
+                &path,
+                &c.name,
+                rest.len(),
+                &c.imported.file_faces,
+                loaded.scene.fps,
+                0,
+                loaded.scene.frames,
+            )?;
+            w.write_frame(0, &rest)?;
+            usd.push(w);
             files.push(path);
         }
         if want_obj {
@@ -120,6 +138,9 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             if want_mdd {
                 mdd[k].write_frame((frame as f64 * dt) as f32, &x)?;
             }
+            if want_usd {
+                usd[k].write_frame(frame, &x)?;
+            }
             if want_obj {
                 let path = out
                     .join(format!("{}_obj", lc.name))
@@ -139,6 +160,9 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
         w.finish()?;
     }
     for w in mdd {
+        w.finish()?;
+    }
+    for w in usd {
         w.finish()?;
     }
     result.map(|_| BakeReport { frames, files })

@@ -46,8 +46,16 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
                 frames: c.frames,
             }
         }
+        "usda" => {
+            let samples = weft_exporters::usd::read_points(path)?;
+            Cache {
+                vertices: samples.first().map_or(0, |s| s.1.len()),
+                times: samples.iter().map(|s| (s.0 as f64 / fps) as f32).collect(),
+                frames: samples.into_iter().map(|s| s.1).collect(),
+            }
+        }
         other => bail!(
-            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd)",
+            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .usda)",
             path.display()
         ),
     })
@@ -93,7 +101,7 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             }
         }
         other => bail!(
-            "{}: cannot write `.{other}` (known: .pc2, .mdd, or a folder for an OBJ sequence)",
+            "{}: cannot write `.{other}` (known: .pc2, .mdd, .usda, or a folder for an OBJ sequence)",
             path.display()
         ),
     }
@@ -115,7 +123,7 @@ pub fn bounds(frames: &[Vec<[f32; 3]>]) -> ([f32; 3], [f32; 3]) {
 /// What `weft inspect` says about a cache or a mesh.
 pub fn describe(path: &Path, fps: f64) -> Result<String> {
     match extension(path).as_str() {
-        "pc2" | "mdd" => {
+        "pc2" | "mdd" | "usda" => {
             let c = read(path, fps)?;
             let (lo, hi) = bounds(&c.frames);
             let rate = if c.times.len() > 1 {

@@ -30,7 +30,7 @@ enum Command {
     Stability(StabilityArgs),
     /// Print what a cache (PC2, MDD) or a mesh (OBJ, glTF) holds.
     Inspect(InspectArgs),
-    /// Turn one cache format into another (PC2, MDD, or a folder of OBJ frames).
+    /// Turn one cache format into another (PC2, MDD, USD, or a folder of OBJ frames).
     Convert(ConvertArgs),
 }
 
@@ -46,9 +46,9 @@ struct InspectArgs {
 
 #[derive(Args)]
 struct ConvertArgs {
-    /// The cache to read (.pc2 or .mdd).
+    /// The cache to read (.pc2, .mdd or .usda).
     input: PathBuf,
-    /// The cache to write (.pc2, .mdd, or a folder name for an OBJ per frame).
+    /// The cache to write (.pc2, .mdd, .usda, or a folder name for an OBJ per frame).
     output: PathBuf,
     /// The rest mesh the cache plays on: its vertex count is checked, and its faces go into OBJ frames.
     #[arg(long)]
@@ -161,7 +161,7 @@ struct BakeArgs {
     /// Frames to simulate (overrides the scene).
     #[arg(long)]
     frames: Option<usize>,
-    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, or all.
+    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, usd, or all.
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<String>>,
     #[command(flatten)]

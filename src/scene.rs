@@ -35,7 +35,7 @@ pub struct Scene {
 }
 
 /// The cache formats a bake can write.
-pub const FORMATS: &[&str] = &["pc2", "mdd", "obj"];
+pub const FORMATS: &[&str] = &["pc2", "mdd", "obj", "usd"];
 
 mod defaults {
     pub fn frames() -> usize {
@@ -55,7 +55,7 @@ mod defaults {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
-    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame).
+    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame), "usd" (`.usda`).
     #[serde(default = "defaults::formats")]
     pub formats: Vec<String>,
 }

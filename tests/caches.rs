@@ -15,6 +15,8 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
     let pc2 = caches::read(&out.join("tablecloth.pc2"), 25.0).unwrap();
     let mdd = caches::read(&out.join("tablecloth.mdd"), 25.0).unwrap();
     assert_eq!(pc2, mdd, "PC2 and MDD hold the same frames and times");
+    let usd = caches::read(&out.join("tablecloth.usda"), 25.0).unwrap();
+    assert_eq!(pc2, usd, "the USD stage holds the same frames and times");
     assert_eq!((pc2.vertices, pc2.frames.len()), (49, 5));
     assert_eq!(pc2.times, vec![0.0, 0.04, 0.08, 0.12, 0.16]);
     // The OBJ frames say the same, to the digits OBJ keeps.
@@ -29,9 +31,15 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
         }
     }
     // Round trips between formats are exact.
-    for (from, to) in [("tablecloth.pc2", "a.mdd"), ("tablecloth.mdd", "b.pc2")] {
+    let rest = weft_importers::load(&out.join("tablecloth_rest.obj")).unwrap();
+    for (from, to) in [
+        ("tablecloth.pc2", "a.mdd"),
+        ("tablecloth.mdd", "b.pc2"),
+        ("tablecloth.pc2", "c.usda"),
+        ("c.usda", "d.mdd"),
+    ] {
         let c = caches::read(&out.join(from), 25.0).unwrap();
-        caches::write(&out.join(to), &c, 25.0, None).unwrap();
+        caches::write(&out.join(to), &c, 25.0, Some(&rest.file_faces)).unwrap();
         assert_eq!(
             caches::read(&out.join(to), 25.0).unwrap(),
             c,

@@ -5,6 +5,7 @@
 pub mod mdd;
 pub mod obj;
 pub mod pc2;
+pub mod usd;
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};

@@ -1,0 +1,196 @@
+//! USD stages in the text form (`.usda`), for any package with a USD reader (Houdini, Maya,
+//! Blender, Omniverse, usdview): one `Mesh` per cloth with its topology and its `points` sampled
+//! at every frame's time code; the stage says `timeCodesPerSecond` (the bake's fps),
+//! `metersPerUnit = 1` and `upAxis = "Y"`. Written as frames come, under a temporary name that is
+//! renamed into place by `finish`.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use crate::{temporary_path, ExportError};
+
+pub struct UsdWriter {
+    path: PathBuf,
+    tmp: PathBuf,
+    file: BufWriter<File>,
+    vertices: usize,
+    frames: usize,
+}
+
+/// A valid USD prim name from `name` (letters, digits and `_`, not starting with a digit).
+pub fn prim_name(name: &str) -> String {
+    let mut s: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    if s.is_empty() || s.starts_with(|c: char| c.is_ascii_digit()) {
+        s.insert(0, '_');
+    }
+    s
+}
+
+fn list<T: std::fmt::Display>(items: impl Iterator<Item = T>) -> String {
+    items.map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+}
+
+impl UsdWriter {
+    /// Starts a stage holding the mesh `name` with `faces` (polygons of file vertex indices) over
+    /// `vertices` points, its time codes at `fps` from `start` to `end`.
+    pub fn create(
+        path: &Path,
+        name: &str,
+        vertices: usize,
+        faces: &[Vec<u32>],
+        fps: f64,
+        start: usize,
+        end: usize,
+    ) -> Result<Self, ExportError> {
+        let tmp = temporary_path(path);
+        let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(path, e))?);
+        let prim = prim_name(name);
+        let header = format!(
+            "#usda 1.0\n(\n    defaultPrim = \"{prim}\"\n    metersPerUnit = 1\n    upAxis = \"Y\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = {start}\n    endTimeCode = {end}\n    doc = \"baked by weft\"\n)\n\ndef Xform \"{prim}\"\n{{\n    def Mesh \"cloth\"\n    {{\n        int[] faceVertexCounts = [{}]\n        int[] faceVertexIndices = [{}]\n        uniform token subdivisionScheme = \"none\"\n        uniform token orientation = \"rightHanded\"\n        point3f[] points.timeSamples = {{\n",
+            list(faces.iter().map(|f| f.len())),
+            list(faces.iter().flatten()),
+        );
+        file.write_all(header.as_bytes())
+            .map_err(|e| ExportError::io(path, e))?;
+        Ok(UsdWriter {
+            path: path.to_path_buf(),
+            tmp,
+            file,
+            vertices,
+            frames: 0,
+        })
+    }
+
+    /// Adds the points at `time_code` (a frame number).
+    pub fn write_frame(
+        &mut self,
+        time_code: usize,
+        positions: &[[f32; 3]],
+    ) -> Result<(), ExportError> {
+        if positions.len() != self.vertices {
+            return Err(ExportError::format(
+                &self.path,
+                format!(
+                    "a frame of {} points in a mesh of {}",
+                    positions.len(),
+                    self.vertices
+                ),
+            ));
+        }
+        if let Some(bad) = positions
+            .iter()
+            .position(|p| p.iter().any(|c| !c.is_finite()))
+        {
+            return Err(ExportError::format(
+                &self.path,
+                format!("refusing to write a non-finite position (vertex {bad})"),
+            ));
+        }
+        let points = list(
+            positions
+                .iter()
+                .map(|p| format!("({}, {}, {})", p[0], p[1], p[2])),
+        );
+        writeln!(self.file, "            {time_code}: [{points}],")
+            .map_err(|e| ExportError::io(&self.path, e))?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Closes the stage and renames it into place.
+    pub fn finish(self) -> Result<(), ExportError> {
+        let UsdWriter {
+            path,
+            tmp,
+            mut file,
+            ..
+        } = self;
+        let done = (|| {
+            file.write_all(b"        }\n    }\n}\n")?;
+            file.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+            std::fs::rename(&tmp, &path)
+        })();
+        done.map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            ExportError::io(&path, e)
+        })
+    }
+}
+
+/// The time-sampled points of a stage written by `UsdWriter` (weft's own reader, for round
+/// trips; real USD readers are checked in CI): (time code, points) per sample.
+pub fn read_points(path: &Path) -> Result<Vec<(usize, Vec<[f32; 3]>)>, ExportError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ExportError::io(path, e))?;
+    let start = text
+        .find("points.timeSamples = {")
+        .ok_or_else(|| ExportError::format(path, "no time-sampled points"))?;
+    let mut out = Vec::new();
+    for line in text[start..].lines().skip(1) {
+        let line = line.trim();
+        if line == "}" {
+            return Ok(out);
+        }
+        let (code, rest) = line
+            .split_once(": [")
+            .ok_or_else(|| ExportError::format(path, format!("unexpected line `{line}`")))?;
+        let code: usize = code
+            .parse()
+            .map_err(|_| ExportError::format(path, format!("bad time code `{code}`")))?;
+        let body = rest.trim_end_matches("],");
+        let mut points = Vec::new();
+        for p in body.split("), (") {
+            let p = p.trim_matches(|c| c == '(' || c == ')');
+            let c: Vec<f32> = p
+                .split(", ")
+                .map(|v| {
+                    v.parse()
+                        .map_err(|_| ExportError::format(path, format!("bad number `{v}`")))
+                })
+                .collect::<Result<_, _>>()?;
+            if c.len() != 3 {
+                return Err(ExportError::format(
+                    path,
+                    format!("a point of {} numbers", c.len()),
+                ));
+            }
+            points.push([c[0], c[1], c[2]]);
+        }
+        out.push((code, points));
+    }
+    Err(ExportError::format(
+        path,
+        "the points' time samples are not closed (truncated?)",
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_exact_in_float32() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.usda");
+        let faces = vec![vec![0, 1, 2]];
+        let mut w = UsdWriter::create(&path, "my cloth", 3, &faces, 25.0, 0, 1).unwrap();
+        let a = [
+            [0.1f32, 1.0 / 3.0, -2.5e-7],
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        w.write_frame(0, &a).unwrap();
+        w.write_frame(1, &[[0.5, 0.5, 0.5]; 3]).unwrap();
+        assert!(w.write_frame(2, &[[f32::NAN, 0.0, 0.0]; 3]).is_err());
+        w.finish().unwrap();
+        let s = read_points(&path).unwrap();
+        assert_eq!(s, vec![(0, a.to_vec()), (1, vec![[0.5; 3]; 3])]);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.contains("def Xform \"my_cloth\"") && text.contains("timeCodesPerSecond = 25")
+        );
+    }
+}

@@ -1,0 +1,48 @@
+"""Real-reader check: Pixar's usd-core opens the USD stage of a weft bake, and the points at every
+time code equal the PC2 cache of the same bake (float32, to the last bit or one ulp).
+
+    python tests/usd_check.py BAKE/tablecloth.usda BAKE/tablecloth.pc2
+"""
+import math
+import struct
+import sys
+
+from pxr import Usd, UsdGeom
+
+usda, pc2 = sys.argv[1], sys.argv[2]
+stage = Usd.Stage.Open(usda)
+assert stage, f"usd-core could not open {usda}"
+assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y, UsdGeom.GetStageUpAxis(stage)
+assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+fps = stage.GetTimeCodesPerSecond()
+mesh = UsdGeom.Mesh(stage.GetDefaultPrim().GetChild("cloth"))
+assert mesh, "no Mesh `cloth` under the default prim"
+points = mesh.GetPointsAttr()
+
+with open(pc2, "rb") as f:
+    data = f.read()
+magic, version, vertices, start, rate, samples = struct.unpack("<12siiffi", data[:32])
+assert magic == b"POINTCACHE2\0"
+cache = struct.unpack(f"<{vertices * samples * 3}f", data[32:])
+
+codes = points.GetTimeSamples()
+assert len(codes) == samples, (len(codes), samples)
+counts = mesh.GetFaceVertexCountsAttr().Get()
+indices = mesh.GetFaceVertexIndicesAttr().Get()
+assert sum(counts) == len(indices) and max(indices) < vertices
+worst_ulps = 0
+for s, code in enumerate(codes):
+    assert code == start + s * rate, (code, s)
+    pts = points.Get(code)
+    assert len(pts) == vertices
+    for v in range(vertices):
+        for k in range(3):
+            ours = cache[(s * vertices + v) * 3 + k]
+            theirs = pts[v][k]
+            ulp = math.ulp(struct.unpack("<f", struct.pack("<f", ours))[0]) * 2 ** 29 if ours else 1e-45
+            worst_ulps = max(worst_ulps, abs(theirs - ours) / ulp)
+assert worst_ulps <= 1.0, f"points differ by {worst_ulps} ulp"
+print(
+    f"usd-core {'.'.join(map(str, Usd.GetVersion()))} read {usda}: {samples} time samples of "
+    f"{vertices} points at {fps:g} fps equal the PC2 cache (worst {worst_ulps:g} ulp)"
+)
