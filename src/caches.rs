@@ -62,7 +62,8 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
 }
 
 /// Writes `cache` as PC2 (`.pc2`; start frame and sample rate from its times at `fps`), MDD
-/// (`.mdd`) or, given the rest mesh's faces, an OBJ per frame into a folder (any other path).
+/// (`.mdd`) or, given the rest mesh's faces, a USD stage (`.usda`) or an OBJ per frame into a
+/// folder (a path without extension).
 pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -> Result<()> {
     match extension(path).as_str() {
         "pc2" => {
@@ -82,6 +83,29 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             let mut w = MddWriter::create(path, cache.vertices)?;
             for (t, f) in cache.times.iter().zip(&cache.frames) {
                 w.write_frame(*t, f)?;
+            }
+            w.finish()?;
+        }
+        "usda" => {
+            let faces =
+                faces.context("a USD stage needs the rest mesh's faces: pass --rest MESH")?;
+            let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
+            let codes: Vec<usize> = cache
+                .times
+                .iter()
+                .map(|t| (*t as f64 * fps).round() as usize)
+                .collect();
+            let mut w = weft_exporters::usd::UsdWriter::create(
+                path,
+                name,
+                cache.vertices,
+                faces,
+                fps,
+                codes.first().copied().unwrap_or(0),
+                codes.last().copied().unwrap_or(0),
+            )?;
+            for (code, f) in codes.iter().zip(&cache.frames) {
+                w.write_frame(*code, f)?;
             }
             w.finish()?;
         }
