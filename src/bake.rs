@@ -55,7 +55,11 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     let mut mdd = Vec::new();
     let mut usd = Vec::new();
     for c in &loaded.cloths {
-        let rest = in_file_order(&c.model.rest_positions, &c.imported.file_to_sim);
+        let output = &loaded.scene.output;
+        let rest: Vec<[f32; 3]> = in_file_order(&c.model.rest_positions, &c.imported.file_to_sim)
+            .into_iter()
+            .map(|p| output.place(p))
+            .collect();
         let path = out.join(format!("{}_rest.obj", c.name));
         obj::write(
             &path,
@@ -88,6 +92,8 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
                 loaded.scene.fps,
                 0,
                 loaded.scene.frames,
+                &output.up,
+                1.0 / output.scale,
             )?;
             w.write_frame(0, &rest)?;
             usd.push(w);
@@ -131,7 +137,10 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             break;
         }
         for (k, (c, lc)) in world.cloths.iter().zip(&loaded.cloths).enumerate() {
-            let x = in_file_order(&c.state.positions, &lc.imported.file_to_sim);
+            let x: Vec<[f32; 3]> = in_file_order(&c.state.positions, &lc.imported.file_to_sim)
+                .into_iter()
+                .map(|p| loaded.scene.output.place(p))
+                .collect();
             if want_pc2 {
                 pc2[k].write_frame(&x)?;
             }

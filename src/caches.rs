@@ -103,6 +103,8 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
                 fps,
                 codes.first().copied().unwrap_or(0),
                 codes.last().copied().unwrap_or(0),
+                "y",
+                1.0,
             )?;
             for (code, f) in codes.iter().zip(&cache.frames) {
                 w.write_frame(*code, f)?;

@@ -164,6 +164,12 @@ struct BakeArgs {
     /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, usd, or all.
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<String>>,
+    /// Up axis of the files written: y, or z for packages that want Z-up (overrides the scene).
+    #[arg(long, value_parser = ["y", "z"])]
+    up: Option<String>,
+    /// Units per metre in the files written, e.g. 100 for centimetres (overrides the scene).
+    #[arg(long)]
+    scale: Option<f64>,
     #[command(flatten)]
     solver: SolverArgs,
 }
@@ -227,6 +233,15 @@ fn bake_command(a: BakeArgs) -> Result<()> {
     a.solver.apply(&mut loaded.scene)?;
     if let Some(f) = a.frames {
         loaded.scene.frames = f;
+    }
+    if let Some(up) = &a.up {
+        loaded.scene.output.up = up.clone();
+    }
+    if let Some(scale) = a.scale {
+        if !(scale.is_finite() && scale > 0.0) {
+            bail!("--scale must be a positive number of units per metre, got {scale}");
+        }
+        loaded.scene.output.scale = scale;
     }
     if let Some(formats) = &a.format {
         let known = weft::scene::FORMATS;

@@ -38,6 +38,12 @@ pub struct Scene {
 pub const FORMATS: &[&str] = &["pc2", "mdd", "obj", "usd"];
 
 mod defaults {
+    pub fn up() -> String {
+        "y".into()
+    }
+    pub fn scale() -> f64 {
+        1.0
+    }
     pub fn frames() -> usize {
         100
     }
@@ -58,12 +64,33 @@ pub struct Output {
     /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame), "usd" (`.usda`).
     #[serde(default = "defaults::formats")]
     pub formats: Vec<String>,
+    /// The up axis of the files written: "y" (weft's own, glTF's, Maya's) or "z" (Blender's,
+    /// 3ds Max's, Houdini's option): Z-up maps (x, y, z) to (x, −z, y).
+    #[serde(default = "defaults::up")]
+    pub up: String,
+    /// Units per metre in the files written (100 for centimetres).
+    #[serde(default = "defaults::scale")]
+    pub scale: f64,
 }
 
 impl Default for Output {
     fn default() -> Self {
         Output {
             formats: defaults::formats(),
+            up: defaults::up(),
+            scale: defaults::scale(),
+        }
+    }
+}
+
+impl Output {
+    /// A position as the files store it: scaled and turned to the chosen up axis.
+    pub fn place(&self, p: [f32; 3]) -> [f32; 3] {
+        let s = self.scale as f32;
+        if self.up == "z" {
+            [p[0] * s, -p[2] * s, p[1] * s]
+        } else {
+            [p[0] * s, p[1] * s, p[2] * s]
         }
     }
 }
@@ -229,6 +256,20 @@ impl Scene {
         }
         if scene.cloths.is_empty() {
             bail!("{}: the scene has no [[cloth]]", file.display());
+        }
+        if !matches!(scene.output.up.as_str(), "y" | "z") {
+            bail!(
+                "{}: [output] up = `{}` (known: \"y\", \"z\")",
+                file.display(),
+                scene.output.up
+            );
+        }
+        if !(scene.output.scale.is_finite() && scene.output.scale > 0.0) {
+            bail!(
+                "{}: [output] scale must be a positive number of units per metre, got {}",
+                file.display(),
+                scene.output.scale
+            );
         }
         for f in &scene.output.formats {
             if !FORMATS.contains(&f.as_str()) {

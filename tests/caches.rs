@@ -64,3 +64,40 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
         .to_string();
     assert!(err.contains("missing.pc2"), "{err}");
 }
+
+/// `--up z --scale 100` turns and scales every file the same way, and USD says so in its header.
+#[test]
+fn up_axis_and_scale_apply_to_every_format() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut loaded = demo::load("tablecloth", 4).unwrap();
+    loaded.scene.frames = 1;
+    loaded.scene.output.formats = vec!["pc2".into(), "mdd".into(), "usd".into()];
+    loaded.scene.output.up = "z".into();
+    loaded.scene.output.scale = 100.0;
+    let out = dir.path().join("out");
+    bake::bake(&loaded, &out, false).unwrap();
+    let rest = &loaded.cloths[0].model.rest_positions;
+    let pc2 = caches::read(&out.join("tablecloth.pc2"), 25.0).unwrap();
+    for (p, q) in rest.iter().zip(&pc2.frames[0]) {
+        let want = [p.x * 100.0, -p.z * 100.0, p.y * 100.0];
+        for k in 0..3 {
+            assert!((q[k] as f64 - want[k]).abs() < 1e-4, "{q:?} vs {want:?}");
+        }
+    }
+    assert_eq!(
+        caches::read(&out.join("tablecloth.mdd"), 25.0).unwrap(),
+        pc2
+    );
+    assert_eq!(
+        caches::read(&out.join("tablecloth.usda"), 25.0).unwrap(),
+        pc2
+    );
+    let rest_obj = weft_importers::load(&out.join("tablecloth_rest.obj")).unwrap();
+    assert!((rest_obj.mesh.positions[0].z - 110.0).abs() < 1e-3);
+    let usda = std::fs::read_to_string(out.join("tablecloth.usda")).unwrap();
+    assert!(
+        usda.contains("upAxis = \"Z\"") && usda.contains("metersPerUnit = 0.01"),
+        "{}",
+        &usda[..300]
+    );
+}

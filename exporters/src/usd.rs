@@ -36,7 +36,9 @@ fn list<T: std::fmt::Display>(items: impl Iterator<Item = T>) -> String {
 
 impl UsdWriter {
     /// Starts a stage holding the mesh `name` with `faces` (polygons of file vertex indices) over
-    /// `vertices` points, its time codes at `fps` from `start` to `end`.
+    /// `vertices` points, its time codes at `fps` from `start` to `end`, with up axis `up` ("y"
+    /// or "z") and `meters_per_unit`.
+    #[allow(clippy::too_many_arguments)]
     pub fn create(
         path: &Path,
         name: &str,
@@ -45,12 +47,19 @@ impl UsdWriter {
         fps: f64,
         start: usize,
         end: usize,
+        up: &str,
+        meters_per_unit: f64,
     ) -> Result<Self, ExportError> {
+        let up = if up.eq_ignore_ascii_case("z") {
+            "Z"
+        } else {
+            "Y"
+        };
         let tmp = temporary_path(path);
         let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(path, e))?);
         let prim = prim_name(name);
         let header = format!(
-            "#usda 1.0\n(\n    defaultPrim = \"{prim}\"\n    metersPerUnit = 1\n    upAxis = \"Y\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = {start}\n    endTimeCode = {end}\n    doc = \"baked by weft\"\n)\n\ndef Xform \"{prim}\"\n{{\n    def Mesh \"cloth\"\n    {{\n        int[] faceVertexCounts = [{}]\n        int[] faceVertexIndices = [{}]\n        uniform token subdivisionScheme = \"none\"\n        uniform token orientation = \"rightHanded\"\n        point3f[] points.timeSamples = {{\n",
+            "#usda 1.0\n(\n    defaultPrim = \"{prim}\"\n    metersPerUnit = {meters_per_unit}\n    upAxis = \"{up}\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = {start}\n    endTimeCode = {end}\n    doc = \"baked by weft\"\n)\n\ndef Xform \"{prim}\"\n{{\n    def Mesh \"cloth\"\n    {{\n        int[] faceVertexCounts = [{}]\n        int[] faceVertexIndices = [{}]\n        uniform token subdivisionScheme = \"none\"\n        uniform token orientation = \"rightHanded\"\n        point3f[] points.timeSamples = {{\n",
             list(faces.iter().map(|f| f.len())),
             list(faces.iter().flatten()),
         );
@@ -176,7 +185,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.usda");
         let faces = vec![vec![0, 1, 2]];
-        let mut w = UsdWriter::create(&path, "my cloth", 3, &faces, 25.0, 0, 1).unwrap();
+        let mut w = UsdWriter::create(&path, "my cloth", 3, &faces, 25.0, 0, 1, "y", 1.0).unwrap();
         let a = [
             [0.1f32, 1.0 / 3.0, -2.5e-7],
             [1.0, 0.0, 0.0],
