@@ -48,8 +48,15 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     let formats = &loaded.scene.output.formats;
     let want = |name: &str| formats.iter().any(|f| f == name);
-    let (want_pc2, want_mdd, want_obj, want_usd) =
-        (want("pc2"), want("mdd"), want("obj"), want("usd"));
+    let (want_pc2, want_mdd, want_obj, want_usd, want_gltf) = (
+        want("pc2"),
+        want("mdd"),
+        want("obj"),
+        want("usd"),
+        want("gltf"),
+    );
+    // glTF needs every frame before it can be written (its JSON sizes the targets).
+    let mut gltf_frames: Vec<Vec<Vec<[f32; 3]>>> = Vec::new();
     let mut files = Vec::new();
     let mut pc2 = Vec::new();
     let mut mdd = Vec::new();
@@ -98,6 +105,10 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             w.write_frame(0, &rest)?;
             usd.push(w);
             files.push(path);
+        }
+        if want_gltf {
+            gltf_frames.push(vec![rest.clone()]);
+            files.push(out.join(format!("{}.glb", c.name)));
         }
         if want_obj {
             let dir = out.join(format!("{}_obj", c.name));
@@ -150,6 +161,9 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             if want_usd {
                 usd[k].write_frame(frame, &x)?;
             }
+            if want_gltf {
+                gltf_frames[k].push(x.clone());
+            }
             if want_obj {
                 let path = out
                     .join(format!("{}_obj", lc.name))
@@ -173,6 +187,16 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     }
     for w in usd {
         w.finish()?;
+    }
+    for (frames, c) in gltf_frames.iter().zip(&loaded.cloths) {
+        let times: Vec<f32> = (0..frames.len()).map(|k| (k as f64 * dt) as f32).collect();
+        weft_exporters::gltf::write(
+            &out.join(format!("{}.glb", c.name)),
+            &c.name,
+            &c.imported.file_faces,
+            &times,
+            frames,
+        )?;
     }
     result.map(|_| BakeReport { frames, files })
 }

@@ -54,8 +54,16 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
                 frames: samples.into_iter().map(|s| s.1).collect(),
             }
         }
+        "glb" => {
+            let (times, frames) = weft_importers::gltf::read_morph_animation(path)?;
+            Cache {
+                vertices: frames.first().map_or(0, |f| f.len()),
+                times,
+                frames,
+            }
+        }
         other => bail!(
-            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .usda)",
+            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .usda, .glb)",
             path.display()
         ),
     })
@@ -111,6 +119,12 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             }
             w.finish()?;
         }
+        "glb" => {
+            let faces =
+                faces.context("a glTF file needs the rest mesh's faces: pass --rest MESH")?;
+            let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
+            weft_exporters::gltf::write(path, name, faces, &cache.times, &cache.frames)?;
+        }
         "" => {
             let faces =
                 faces.context("an OBJ sequence needs the rest mesh's faces: pass --rest MESH")?;
@@ -127,7 +141,7 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             }
         }
         other => bail!(
-            "{}: cannot write `.{other}` (known: .pc2, .mdd, .usda, or a folder for an OBJ sequence)",
+            "{}: cannot write `.{other}` (known: .pc2, .mdd, .usda, .glb, or a folder for an OBJ sequence)",
             path.display()
         ),
     }
@@ -149,45 +163,50 @@ pub fn bounds(frames: &[Vec<[f32; 3]>]) -> ([f32; 3], [f32; 3]) {
 /// What `weft inspect` says about a cache or a mesh.
 pub fn describe(path: &Path, fps: f64) -> Result<String> {
     match extension(path).as_str() {
-        "pc2" | "mdd" | "usda" => {
-            let c = read(path, fps)?;
-            let (lo, hi) = bounds(&c.frames);
-            let rate = if c.times.len() > 1 {
-                format!("{:.3} fps", 1.0 / (c.times[1] - c.times[0]))
-            } else {
-                "one frame".into()
-            };
-            Ok(format!(
-                "{}: {} cache, {} vertices, {} frames, {:.4} s to {:.4} s ({rate}), bounds {:?} to {:?}",
-                path.display(),
-                extension(path).to_uppercase(),
-                c.vertices,
-                c.frames.len(),
-                c.times.first().copied().unwrap_or(0.0),
-                c.times.last().copied().unwrap_or(0.0),
-                lo,
-                hi
-            ))
-        }
-        _ => {
-            let m = weft_importers::load(path)?;
-            let (lo, hi) = m.mesh.bounds();
-            let groups: Vec<String> = m
-                .mesh
-                .groups
-                .iter()
-                .map(|(name, v)| format!("{name} ({})", v.len()))
-                .collect();
-            Ok(format!(
-                "{}: mesh, {} vertices in the file, {} particles after welding, {} triangles, bounds {:?} to {:?}, groups: {}",
-                path.display(),
-                m.file_to_sim.len(),
-                m.mesh.positions.len(),
-                m.mesh.triangles.len(),
-                lo.as_slice(),
-                hi.as_slice(),
-                if groups.is_empty() { "none".into() } else { groups.join(", ") }
-            ))
-        }
+        "glb" if read(path, fps).is_ok_and(|c| c.frames.len() > 1) => describe_cache(path, fps),
+        "pc2" | "mdd" | "usda" => describe_cache(path, fps),
+        _ => describe_mesh(path),
     }
+}
+
+fn describe_cache(path: &Path, fps: f64) -> Result<String> {
+    let c = read(path, fps)?;
+    let (lo, hi) = bounds(&c.frames);
+    let rate = if c.times.len() > 1 {
+        format!("{:.3} fps", 1.0 / (c.times[1] - c.times[0]))
+    } else {
+        "one frame".into()
+    };
+    Ok(format!(
+        "{}: {} cache, {} vertices, {} frames, {:.4} s to {:.4} s ({rate}), bounds {:?} to {:?}",
+        path.display(),
+        extension(path).to_uppercase(),
+        c.vertices,
+        c.frames.len(),
+        c.times.first().copied().unwrap_or(0.0),
+        c.times.last().copied().unwrap_or(0.0),
+        lo,
+        hi
+    ))
+}
+
+fn describe_mesh(path: &Path) -> Result<String> {
+    let m = weft_importers::load(path)?;
+    let (lo, hi) = m.mesh.bounds();
+    let groups: Vec<String> = m
+        .mesh
+        .groups
+        .iter()
+        .map(|(name, v)| format!("{name} ({})", v.len()))
+        .collect();
+    Ok(format!(
+        "{}: mesh, {} vertices in the file, {} particles after welding, {} triangles, bounds {:?} to {:?}, groups: {}",
+        path.display(),
+        m.file_to_sim.len(),
+        m.mesh.positions.len(),
+        m.mesh.triangles.len(),
+        lo.as_slice(),
+        hi.as_slice(),
+        if groups.is_empty() { "none".into() } else { groups.join(", ") }
+    ))
 }

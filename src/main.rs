@@ -46,9 +46,9 @@ struct InspectArgs {
 
 #[derive(Args)]
 struct ConvertArgs {
-    /// The cache to read (.pc2, .mdd or .usda).
+    /// The cache to read (.pc2, .mdd, .usda or .glb).
     input: PathBuf,
-    /// The cache to write (.pc2, .mdd, .usda, or a folder name for an OBJ per frame).
+    /// The cache to write (.pc2, .mdd, .usda, .glb, or a folder name for an OBJ per frame).
     output: PathBuf,
     /// The rest mesh the cache plays on: its vertex count is checked, and its faces go into OBJ frames.
     #[arg(long)]
@@ -161,7 +161,7 @@ struct BakeArgs {
     /// Frames to simulate (overrides the scene).
     #[arg(long)]
     frames: Option<usize>,
-    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, usd, or all.
+    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, usd, gltf, or all.
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<String>>,
     /// Up axis of the files written: y, or z for packages that want Z-up (overrides the scene).

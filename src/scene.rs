@@ -35,7 +35,7 @@ pub struct Scene {
 }
 
 /// The cache formats a bake can write.
-pub const FORMATS: &[&str] = &["pc2", "mdd", "obj", "usd"];
+pub const FORMATS: &[&str] = &["pc2", "mdd", "obj", "usd", "gltf"];
 
 mod defaults {
     pub fn up() -> String {
@@ -61,7 +61,8 @@ mod defaults {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
-    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame), "usd" (`.usda`).
+    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame), "usd" (`.usda`),
+    /// "gltf" (`.glb` with morph targets).
     #[serde(default = "defaults::formats")]
     pub formats: Vec<String>,
     /// The up axis of the files written: "y" (weft's own, glTF's, Maya's) or "z" (Blender's,

@@ -17,6 +17,17 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
     assert_eq!(pc2, mdd, "PC2 and MDD hold the same frames and times");
     let usd = caches::read(&out.join("tablecloth.usda"), 25.0).unwrap();
     assert_eq!(pc2, usd, "the USD stage holds the same frames and times");
+    // glTF stores displacements from rest: equal to float32 rounding of rest + (x − rest).
+    let glb = caches::read(&out.join("tablecloth.glb"), 25.0).unwrap();
+    assert_eq!(
+        (glb.vertices, glb.times.clone()),
+        (pc2.vertices, pc2.times.clone())
+    );
+    for (a, b) in glb.frames.iter().flatten().zip(pc2.frames.iter().flatten()) {
+        for k in 0..3 {
+            assert!((a[k] - b[k]).abs() < 1e-6, "{a:?} vs {b:?}");
+        }
+    }
     assert_eq!((pc2.vertices, pc2.frames.len()), (49, 5));
     assert_eq!(pc2.times, vec![0.0, 0.04, 0.08, 0.12, 0.16]);
     // The OBJ frames say the same, to the digits OBJ keeps.
@@ -37,6 +48,7 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
         ("tablecloth.mdd", "b.pc2"),
         ("tablecloth.pc2", "c.usda"),
         ("c.usda", "d.mdd"),
+        ("tablecloth.pc2", "e.glb"),
     ] {
         let c = caches::read(&out.join(from), 25.0).unwrap();
         caches::write(&out.join(to), &c, 25.0, Some(&rest.file_faces)).unwrap();

@@ -2,6 +2,7 @@
 //! order of the user's file, plus the rest mesh's faces; every file is written under a
 //! temporary name and renamed into place when complete.
 
+pub mod gltf;
 pub mod mdd;
 pub mod obj;
 pub mod pc2;

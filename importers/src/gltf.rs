@@ -385,3 +385,87 @@ pub(crate) mod tests {
         assert!(e.contains("/nonexistent/cloth.glb"), "{e}");
     }
 }
+
+/// A morph-target animation as weft writes it (`weft_exporters::gltf`), read back as frames: the
+/// first mesh primitive's positions plus its targets weighted by the first animation's weights at
+/// every keyframe. Returns (times, frames).
+pub fn read_morph_animation(path: &Path) -> Result<(Vec<f32>, Vec<Vec<[f32; 3]>>), ImportError> {
+    let fail = |message: String| ImportError::Gltf {
+        path: path.to_path_buf(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| fail(e.to_string()))?;
+    let buffers = load_buffers(path, &gltf).map_err(fail)?;
+    check_accessors(&gltf.document, &buffers).map_err(fail)?;
+    let data = |b: gltf::Buffer| Some(&buffers[b.index()][..]);
+    let mesh = gltf
+        .document
+        .meshes()
+        .next()
+        .ok_or_else(|| fail("no mesh".into()))?;
+    let prim = mesh
+        .primitives()
+        .next()
+        .ok_or_else(|| fail("no primitive".into()))?;
+    let reader = prim.reader(data);
+    let rest: Vec<[f32; 3]> = reader
+        .read_positions()
+        .ok_or_else(|| fail("no POSITION".into()))?
+        .collect();
+    let targets: Vec<Vec<[f32; 3]>> = reader
+        .read_morph_targets()
+        .map(|(p, _, _)| p.map(|p| p.collect()).unwrap_or_default())
+        .collect();
+    let Some(animation) = gltf.document.animations().next() else {
+        return Ok((vec![0.0], vec![rest]));
+    };
+    let channel = animation
+        .channels()
+        .next()
+        .ok_or_else(|| fail("an animation without channels".into()))?;
+    let r = channel.reader(data);
+    let times: Vec<f32> = r
+        .read_inputs()
+        .ok_or_else(|| fail("no keyframe times".into()))?
+        .collect();
+    let weights: Vec<f32> = match r.read_outputs() {
+        Some(gltf::animation::util::ReadOutputs::MorphTargetWeights(w)) => w.into_f32().collect(),
+        _ => {
+            return Err(fail(
+                "the animation does not drive morph-target weights".into(),
+            ))
+        }
+    };
+    let t = targets.len();
+    if weights.len() != times.len() * t {
+        return Err(fail(format!(
+            "{} weights for {} keyframes of {t} targets",
+            weights.len(),
+            times.len()
+        )));
+    }
+    let frames = (0..times.len())
+        .map(|k| {
+            let w = &weights[k * t..(k + 1) * t];
+            rest.iter()
+                .enumerate()
+                .map(|(v, r)| {
+                    let mut p = *r;
+                    for (j, target) in targets.iter().enumerate() {
+                        if w[j] != 0.0 {
+                            for c in 0..3 {
+                                p[c] += w[j] * target[v][c];
+                            }
+                        }
+                    }
+                    p
+                })
+                .collect()
+        })
+        .collect();
+    Ok((times, frames))
+}
