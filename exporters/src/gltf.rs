@@ -1,9 +1,9 @@
 //! glTF 2.0 binary (`.glb`) with the cloth animated by morph targets: the rest pose is the mesh,
 //! every later frame a target holding its displacement from rest, and one animation drives the
 //! target weights (frame k's target at weight 1 at time t_k, linear between frames, so a viewer
-//! plays the cache back exactly at the frames and interpolated between them). The weights track
-//! grows as frames²: 100 frames take 40 kB of weights, 1000 frames 4 MB (positions dominate:
-//! frames × vertices × 12 bytes).
+//! plays the cache back exactly at the frames and interpolated between them). The weights are a
+//! sparse accessor (8 bytes a frame; dense they would grow as frames²: 4 MB for 1000 frames), so
+//! the size is that of the positions: frames × vertices × 12 bytes.
 
 use std::path::Path;
 
@@ -54,7 +54,7 @@ pub fn write(
     }
     let targets = frames.len() - 1;
     let size = 12 * vertices as u64 * frames.len() as u64
-        + 4 * (targets as u64 * frames.len() as u64 + frames.len() as u64)
+        + 12 * frames.len() as u64
         + 12 * faces.len() as u64 * 3;
     if size > GLB_LIMIT {
         return Err(fail(format!(
@@ -134,15 +134,26 @@ pub fn write(
         let (t0, t1) = (times[0], times[times.len() - 1]);
         accessors.push(json!({"bufferView": v, "componentType": 5126, "count": times.len(), "type": "SCALAR", "min": [t0], "max": [t1]}));
         let input = accessors.len() - 1;
+        // The weights are one-hot: stored sparse (zeros, plus one 1.0 per later frame at index
+        // k·targets + k − 1), which keeps them at 8 bytes a frame instead of 4 × targets.
         let start = bin.len();
-        for k in 0..frames.len() {
-            push_f32s(
-                &mut bin,
-                (0..targets).map(|j| if j + 1 == k { 1.0 } else { 0.0 }),
-            );
+        for k in 1..frames.len() {
+            bin.extend_from_slice(&((k * targets + k - 1) as u32).to_le_bytes());
         }
-        let v = view(&mut bin, start, None);
-        accessors.push(json!({"bufferView": v, "componentType": 5126, "count": frames.len() * targets, "type": "SCALAR"}));
+        let indices = view(&mut bin, start, None);
+        let start = bin.len();
+        push_f32s(&mut bin, (1..frames.len()).map(|_| 1.0));
+        let values = view(&mut bin, start, None);
+        accessors.push(json!({
+            "componentType": 5126,
+            "count": frames.len() * targets,
+            "type": "SCALAR",
+            "sparse": {
+                "count": targets,
+                "indices": {"bufferView": indices, "componentType": 5125},
+                "values": {"bufferView": values}
+            }
+        }));
         let output = accessors.len() - 1;
         animations = json!([{
             "name": format!("{name} cache"),

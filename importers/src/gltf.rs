@@ -187,11 +187,19 @@ fn check_accessors(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<(), Stri
         }
     }
     for a in doc.accessors() {
-        if a.sparse().is_some() {
-            return Err(format!(
-                "accessor {}: sparse accessors are not supported",
-                a.index()
-            ));
+        if let Some(sp) = a.sparse() {
+            // Sparse entries: index and value views must hold `count` of each.
+            let (iv, vv) = (sp.indices().view(), sp.values().view());
+            let index_size = sp.indices().index_type().size();
+            if sp.indices().offset() + sp.count() * index_size > iv.length()
+                || sp.values().offset() + sp.count() * a.size() > vv.length()
+            {
+                return Err(format!(
+                    "accessor {}: its {} sparse entries do not fit their buffer views",
+                    a.index(),
+                    sp.count()
+                ));
+            }
         }
         let Some(v) = a.view() else { continue };
         let stride = v.stride().unwrap_or(a.size());
