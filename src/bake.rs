@@ -34,6 +34,49 @@ pub fn as_f32(x: &[Vec3]) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// Writes frame `frame` of cloth `c` as an OBJ: under `NAME_obj/` as the input OBJ had it
+/// (texture coordinates, groups, materials, normals recomputed) and/or under `NAME_obj_plain/`
+/// with positions and faces only.
+fn write_obj_frames(
+    out: &Path,
+    c: &crate::scene::LoadedCloth,
+    x: &[[f32; 3]],
+    frame: usize,
+    textured: bool,
+    plain: bool,
+) -> Result<()> {
+    let name = obj::frame_name(&c.name, frame);
+    let comment = format!("frame {frame}");
+    let faces = &c.imported.file_faces;
+    if textured {
+        let path = out.join(format!("{}_obj", c.name)).join(&name);
+        match &c.imported.obj_layout {
+            Some(l) => obj::write_textured(
+                &path,
+                x,
+                faces,
+                &obj::ObjExtras {
+                    texcoords: &l.texcoords,
+                    face_texcoords: &l.face_texcoords,
+                    normals: true,
+                    statements: &l.statements,
+                },
+                &comment,
+            )?,
+            None => obj::write(&path, x, faces, &comment)?,
+        }
+    }
+    if plain {
+        obj::write(
+            &out.join(format!("{}_obj_plain", c.name)).join(&name),
+            x,
+            faces,
+            &comment,
+        )?;
+    }
+    Ok(())
+}
+
 /// What a bake wrote.
 pub struct BakeReport {
     pub frames: usize,
@@ -48,12 +91,13 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     let formats = &loaded.scene.output.formats;
     let want = |name: &str| formats.iter().any(|f| f == name);
-    let (want_pc2, want_mdd, want_obj, want_usd, want_gltf) = (
+    let (want_pc2, want_mdd, want_obj, want_usd, want_gltf, want_plain) = (
         want("pc2"),
         want("mdd"),
         want("obj"),
         want("usd"),
         want("gltf"),
+        want("obj-plain"),
     );
     // glTF needs every frame before it can be written (its JSON sizes the targets).
     let mut gltf_frames: Vec<Vec<Vec<[f32; 3]>>> = Vec::new();
@@ -110,18 +154,15 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             gltf_frames.push(vec![rest.clone()]);
             files.push(out.join(format!("{}.glb", c.name)));
         }
-        if want_obj {
-            let dir = out.join(format!("{}_obj", c.name));
-            std::fs::create_dir_all(&dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-            obj::write(
-                &dir.join(obj::frame_name(&c.name, 0)),
-                &rest,
-                &c.imported.file_faces,
-                "frame 0",
-            )?;
-            files.push(dir);
+        for (wanted, dir) in [(want_obj, "obj"), (want_plain, "obj_plain")] {
+            if wanted {
+                let dir = out.join(format!("{}_{dir}", c.name));
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+                files.push(dir);
+            }
         }
+        write_obj_frames(out, c, &rest, 0, want_obj, want_plain)?;
     }
     let mut world = world(loaded);
     let frames = loaded.scene.frames;
@@ -164,17 +205,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             if want_gltf {
                 gltf_frames[k].push(x.clone());
             }
-            if want_obj {
-                let path = out
-                    .join(format!("{}_obj", lc.name))
-                    .join(obj::frame_name(&lc.name, frame));
-                obj::write(
-                    &path,
-                    &x,
-                    &lc.imported.file_faces,
-                    &format!("frame {frame}"),
-                )?;
-            }
+            write_obj_frames(out, lc, &x, frame, want_obj, want_plain)?;
         }
         bar.inc(1);
     }

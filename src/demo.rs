@@ -22,6 +22,7 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
         triangle_face: (0..mesh.triangles.len() as u32).collect(),
         file_faces: faces,
         mesh,
+        obj_layout: None,
     };
     let scene = Scene {
         frames: 100,

@@ -161,7 +161,7 @@ struct BakeArgs {
     /// Frames to simulate (overrides the scene).
     #[arg(long)]
     frames: Option<usize>,
-    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, usd, gltf, or all.
+    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, obj-plain, usd, gltf, or all.
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<String>>,
     /// Up axis of the files written: y, or z for packages that want Z-up (overrides the scene).

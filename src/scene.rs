@@ -35,7 +35,7 @@ pub struct Scene {
 }
 
 /// The cache formats a bake can write.
-pub const FORMATS: &[&str] = &["pc2", "mdd", "obj", "usd", "gltf"];
+pub const FORMATS: &[&str] = &["pc2", "mdd", "obj", "usd", "gltf", "obj-plain"];
 
 mod defaults {
     pub fn up() -> String {
@@ -61,7 +61,8 @@ mod defaults {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
-    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame), "usd" (`.usda`),
+    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame, textured as the input OBJ), "obj-plain"
+    /// (positions and faces only), "usd" (`.usda`),
     /// "gltf" (`.glb` with morph targets).
     #[serde(default = "defaults::formats")]
     pub formats: Vec<String>,

@@ -113,3 +113,45 @@ fn up_axis_and_scale_apply_to_every_format() {
         &usda[..300]
     );
 }
+
+/// OBJ frames keep what the input OBJ had: material library, materials, groups, texture
+/// coordinates (with a UV seam), and normals recomputed per frame; the plain variant has none.
+#[test]
+fn obj_frames_keep_the_inputs_texture_groups_and_materials() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj =
+        "mtllib cloth.mtl\nv -0.5 1 -0.5\nv 0.5 1 -0.5\nv 0.5 1 0.5\nv -0.5 1 0.5\nv 0.5 1 -0.5\n\
+               vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvt 0.9 0\nvn 0 1 0\ng sheet\nusemtl cotton\n\
+               f 1/1/1 4/4/1 3/3/1\ng corner\nf 1/1/1 3/3/1 5/5/1\n";
+    std::fs::write(dir.path().join("sheet.obj"), obj).unwrap();
+    let scene = "frames = 2\n[output]\nformats = [\"obj\", \"obj-plain\", \"pc2\"]\n[[cloth]]\nname = \"sheet\"\nmesh = \"sheet.obj\"\npin = [\"corner\"]\n";
+    std::fs::write(dir.path().join("scene.toml"), scene).unwrap();
+    let loaded = weft::scene::Scene::load(&dir.path().join("scene.toml")).unwrap();
+    let out = dir.path().join("out");
+    bake::bake(&loaded, &out, false).unwrap();
+    let frame = std::fs::read_to_string(out.join("sheet_obj").join("sheet_0002.obj")).unwrap();
+    assert!(
+        frame.contains("mtllib cloth.mtl") && frame.contains("usemtl cotton"),
+        "{frame}"
+    );
+    assert!(
+        frame.contains("g sheet") && frame.contains("g corner"),
+        "{frame}"
+    );
+    assert_eq!(frame.lines().filter(|l| l.starts_with("vt ")).count(), 5);
+    assert_eq!(frame.lines().filter(|l| l.starts_with("vn ")).count(), 5);
+    assert!(
+        frame.contains("f 1/1/1 4/4/4 3/3/3") && frame.contains("f 1/1/1 3/3/3 5/5/5"),
+        "{frame}"
+    );
+    // Its positions are the cache's, and it reads back as the same mesh.
+    let back = weft_importers::load(&out.join("sheet_obj").join("sheet_0002.obj")).unwrap();
+    let pc2 = caches::read(&out.join("sheet.pc2"), 25.0).unwrap();
+    for (k, &sim) in back.file_to_sim.iter().enumerate() {
+        let p = back.mesh.positions[sim as usize];
+        assert!((p.y as f32 - pc2.frames[2][k][1]).abs() < 1e-6);
+    }
+    let plain =
+        std::fs::read_to_string(out.join("sheet_obj_plain").join("sheet_0002.obj")).unwrap();
+    assert!(!plain.contains("vt ") && !plain.contains("usemtl") && plain.contains("f 1 4 3"));
+}

@@ -42,3 +42,115 @@ pub fn write(
 pub fn frame_name(stem: &str, frame: usize) -> String {
     format!("{stem}_{frame:04}.obj")
 }
+
+/// What a textured OBJ frame carries besides positions, taken from the input OBJ.
+#[derive(Clone, Copy, Debug)]
+pub struct ObjExtras<'a> {
+    pub texcoords: &'a [[f64; 2]],
+    /// The texture coordinate of each face corner, if it had one.
+    pub face_texcoords: &'a [Vec<Option<u32>>],
+    /// Whether to write normals (recomputed from the frame, one per vertex).
+    pub normals: bool,
+    /// `mtllib`, `usemtl`, `g`, `o`, `s` lines, each after this many faces.
+    pub statements: &'a [(usize, String)],
+}
+
+/// Area-weighted vertex normals of `faces` at `positions` (Newell's polygon normal).
+pub fn vertex_normals(positions: &[[f32; 3]], faces: &[Vec<u32>]) -> Vec<[f32; 3]> {
+    let mut n = vec![[0.0f64; 3]; positions.len()];
+    for f in faces {
+        let mut face = [0.0f64; 3];
+        for k in 0..f.len() {
+            let a = positions[f[k] as usize].map(|c| c as f64);
+            let b = positions[f[(k + 1) % f.len()] as usize].map(|c| c as f64);
+            face[0] += (a[1] - b[1]) * (a[2] + b[2]);
+            face[1] += (a[2] - b[2]) * (a[0] + b[0]);
+            face[2] += (a[0] - b[0]) * (a[1] + b[1]);
+        }
+        for &i in f {
+            for c in 0..3 {
+                n[i as usize][c] += face[c];
+            }
+        }
+    }
+    n.iter()
+        .map(|v| {
+            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            if l > 0.0 {
+                [(v[0] / l) as f32, (v[1] / l) as f32, (v[2] / l) as f32]
+            } else {
+                [0.0, 1.0, 0.0]
+            }
+        })
+        .collect()
+}
+
+/// Writes a frame as the input OBJ was: its material library, groups and materials where they
+/// were, its texture coordinates, and normals recomputed for this frame.
+pub fn write_textured(
+    path: &Path,
+    positions: &[[f32; 3]],
+    faces: &[Vec<u32>],
+    extras: &ObjExtras,
+    comment: &str,
+) -> Result<(), ExportError> {
+    if let Some(bad) = positions
+        .iter()
+        .position(|p| p.iter().any(|c| !c.is_finite()))
+    {
+        return Err(ExportError::format(
+            path,
+            format!("refusing to write a non-finite position (vertex {bad})"),
+        ));
+    }
+    let normals = extras.normals.then(|| vertex_normals(positions, faces));
+    write_atomically(path, |w| {
+        writeln!(w, "# {comment}")?;
+        for (_, s) in extras
+            .statements
+            .iter()
+            .filter(|s| s.1.starts_with("mtllib"))
+        {
+            writeln!(w, "{s}")?;
+        }
+        for p in positions {
+            writeln!(w, "v {} {} {}", p[0], p[1], p[2])?;
+        }
+        for t in extras.texcoords {
+            writeln!(w, "vt {} {}", t[0], t[1])?;
+        }
+        if let Some(n) = &normals {
+            for v in n {
+                writeln!(w, "vn {} {} {}", v[0], v[1], v[2])?;
+            }
+        }
+        let mut statements = extras
+            .statements
+            .iter()
+            .filter(|s| !s.1.starts_with("mtllib"))
+            .peekable();
+        for (k, f) in faces.iter().enumerate() {
+            while let Some((_, s)) = statements.next_if(|s| s.0 <= k) {
+                writeln!(w, "{s}")?;
+            }
+            write!(w, "f")?;
+            for (c, &v) in f.iter().enumerate() {
+                let t = extras
+                    .face_texcoords
+                    .get(k)
+                    .and_then(|t| t.get(c).copied().flatten());
+                match (t, normals.is_some()) {
+                    (Some(t), true) => write!(w, " {}/{}/{}", v + 1, t + 1, v + 1)?,
+                    (Some(t), false) => write!(w, " {}/{}", v + 1, t + 1)?,
+                    (None, true) => write!(w, " {}//{}", v + 1, v + 1)?,
+                    (None, false) => write!(w, " {}", v + 1)?,
+                }
+            }
+            writeln!(w)?;
+        }
+        for (_, s) in statements {
+            writeln!(w, "{s}")?;
+        }
+        Ok(())
+    })
+}

@@ -19,6 +19,19 @@ pub struct ImportedMesh {
     pub file_faces: Vec<Vec<u32>>,
     /// For each triangle of `mesh`, the file face it came from (for error messages).
     pub triangle_face: Vec<u32>,
+    /// For an OBJ, what it had besides positions, so frames can be written back textured.
+    pub obj_layout: Option<ObjLayout>,
+}
+
+/// What an OBJ holds besides its positions and faces: texture coordinates, which of them each
+/// face corner uses, whether it had normals, and its `mtllib`, `usemtl`, `g`, `o` and `s`
+/// statements with the number of faces before each (so they go back where they were).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObjLayout {
+    pub texcoords: Vec<[f64; 2]>,
+    pub face_texcoords: Vec<Vec<Option<u32>>>,
+    pub normals: bool,
+    pub statements: Vec<(usize, String)>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -120,5 +133,6 @@ pub(crate) fn weld(
         file_to_sim,
         file_faces: faces,
         triangle_face,
+        obj_layout: None,
     }
 }

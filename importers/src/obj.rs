@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::{weld, ImportError, ImportedMesh};
+use crate::{weld, ImportError, ImportedMesh, ObjLayout};
 
 pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
     let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
@@ -32,6 +32,7 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
     let mut vertex_uv: Vec<Option<u32>> = Vec::new();
     let mut groups: BTreeMap<String, Vec<u32>> = BTreeMap::new();
     let mut current: Vec<String> = Vec::new();
+    let mut layout = ObjLayout::default();
     for (n, raw) in text.lines().enumerate() {
         let line = n + 1;
         let content = raw.split('#').next().unwrap_or("").trim();
@@ -77,6 +78,7 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
                     ));
                 }
                 let mut face = Vec::with_capacity(args.len());
+                let mut corners = Vec::with_capacity(args.len());
                 for a in &args {
                     let mut parts = a.split('/');
                     let resolve = |s: &str, count: usize, what: &str| -> Result<u32, ImportError> {
@@ -90,11 +92,17 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
                         Ok(k as u32)
                     };
                     let v = resolve(parts.next().unwrap_or(""), positions.len(), "vertex")?;
+                    let mut corner = None;
                     if let Some(t) = parts.next().filter(|t| !t.is_empty()) {
                         let t = resolve(t, texcoords.len(), "texture coordinate")?;
                         vertex_uv[v as usize].get_or_insert(t);
+                        corner = Some(t);
+                    }
+                    if parts.next().is_some_and(|n| !n.is_empty()) {
+                        layout.normals = true;
                     }
                     face.push(v);
+                    corners.push(corner);
                 }
                 for g in &current {
                     groups
@@ -103,6 +111,7 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
                         .extend_from_slice(&face);
                 }
                 faces.push(face);
+                layout.face_texcoords.push(corners);
                 face_line.push(line);
             }
             "g" | "o" => {
@@ -111,9 +120,12 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
                     .map(|s| s.to_string())
                     .filter(|s| s != "default")
                     .collect();
+                layout.statements.push((faces.len(), content.to_string()));
             }
-            "vn" | "vp" | "usemtl" | "mtllib" | "s" | "l" | "p" | "cstype" | "deg" | "curv"
-            | "parm" | "end" => {}
+            "usemtl" | "mtllib" | "s" => {
+                layout.statements.push((faces.len(), content.to_string()));
+            }
+            "vn" | "vp" | "l" | "p" | "cstype" | "deg" | "curv" | "parm" | "end" => {}
             other => return Err(syntax(line, format!("unknown statement `{other}`"))),
         }
     }
@@ -130,7 +142,9 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
     } else {
         None
     };
-    let imported = weld(&positions, uvs, faces, groups);
+    let mut imported = weld(&positions, uvs, faces, groups);
+    layout.texcoords = texcoords;
+    imported.obj_layout = Some(layout);
     imported
         .mesh
         .check()
