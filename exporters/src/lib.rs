@@ -74,6 +74,61 @@ pub fn in_file_order(positions: &[weft_core::Vec3], file_to_sim: &[u32]) -> Vec<
         .collect()
 }
 
+/// Refuses a frame of the wrong size or with a non-finite position (caches never hold NaN).
+pub(crate) fn check_frame(
+    path: &Path,
+    positions: &[[f32; 3]],
+    vertices: usize,
+) -> Result<(), ExportError> {
+    if positions.len() != vertices {
+        return Err(ExportError::format(
+            path,
+            format!(
+                "a frame of {} vertices in a cache of {vertices}",
+                positions.len()
+            ),
+        ));
+    }
+    match positions
+        .iter()
+        .position(|p| p.iter().any(|c| !c.is_finite()))
+    {
+        Some(bad) => Err(ExportError::format(
+            path,
+            format!("refusing to write a non-finite position (vertex {bad})"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// `frames × vertices` points of three f32 starting at byte `first`, in the given byte order.
+pub(crate) fn decode_frames(
+    bytes: &[u8],
+    first: usize,
+    frames: usize,
+    vertices: usize,
+    big_endian: bool,
+) -> Vec<Vec<[f32; 3]>> {
+    let float = |o: usize| {
+        let b: [u8; 4] = bytes[o..o + 4].try_into().unwrap();
+        if big_endian {
+            f32::from_be_bytes(b)
+        } else {
+            f32::from_le_bytes(b)
+        }
+    };
+    (0..frames)
+        .map(|f| {
+            (0..vertices)
+                .map(|v| {
+                    let o = first + (f * vertices + v) * 12;
+                    [float(o), float(o + 4), float(o + 8)]
+                })
+                .collect()
+        })
+        .collect()
+}
+
 pub(crate) fn write_f32s(
     w: &mut impl Write,
     values: &[[f32; 3]],

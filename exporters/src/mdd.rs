@@ -7,7 +7,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-use crate::{temporary_path, write_f32s, ExportError};
+use crate::{check_frame, decode_frames, temporary_path, write_f32s, ExportError};
 
 /// An MDD cache written frame by frame: positions go to a temporary body file (the header needs
 /// the frame count and the times come before all positions); `finish` assembles the file.
@@ -35,25 +35,7 @@ impl MddWriter {
 
     /// Appends the frame at `time` seconds.
     pub fn write_frame(&mut self, time: f32, positions: &[[f32; 3]]) -> Result<(), ExportError> {
-        if positions.len() != self.vertices {
-            return Err(ExportError::format(
-                &self.path,
-                format!(
-                    "a frame of {} vertices in a cache of {}",
-                    positions.len(),
-                    self.vertices
-                ),
-            ));
-        }
-        if let Some(bad) = positions
-            .iter()
-            .position(|p| p.iter().any(|c| !c.is_finite()))
-        {
-            return Err(ExportError::format(
-                &self.path,
-                format!("refusing to write a non-finite position (vertex {bad})"),
-            ));
-        }
+        check_frame(&self.path, positions, self.vertices)?;
         write_f32s(&mut self.body, positions, true).map_err(|e| ExportError::io(&self.path, e))?;
         self.times.push(time);
         Ok(())
@@ -141,16 +123,7 @@ pub fn read(path: &Path) -> Result<Mdd, ExportError> {
     let float = |o: usize| f32::from_be_bytes(bytes[o..o + 4].try_into().unwrap());
     let times = (0..frames).map(|f| float(8 + f * 4)).collect();
     let first = 8 + frames * 4 + if had_rest_frame { vertices * 12 } else { 0 };
-    let frames = (0..frames)
-        .map(|f| {
-            (0..vertices)
-                .map(|v| {
-                    let o = first + (f * vertices + v) * 12;
-                    [float(o), float(o + 4), float(o + 8)]
-                })
-                .collect()
-        })
-        .collect();
+    let frames = decode_frames(&bytes, first, frames, vertices, true);
     Ok(Mdd {
         vertices,
         times,

@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::{write_atomically, ExportError};
+use crate::{check_frame, write_atomically, ExportError};
 
 /// Writes `positions` (file order) and `faces` (0-based indices into them) as an OBJ.
 pub fn write(
@@ -13,15 +13,7 @@ pub fn write(
     faces: &[Vec<u32>],
     comment: &str,
 ) -> Result<(), ExportError> {
-    if let Some(bad) = positions
-        .iter()
-        .position(|p| p.iter().any(|c| !c.is_finite()))
-    {
-        return Err(ExportError::format(
-            path,
-            format!("refusing to write a non-finite position (vertex {bad})"),
-        ));
-    }
+    check_frame(path, positions, positions.len())?;
     write_atomically(path, |w| {
         writeln!(w, "# {comment}")?;
         for p in positions {
@@ -94,15 +86,7 @@ pub fn write_textured(
     extras: &ObjExtras,
     comment: &str,
 ) -> Result<(), ExportError> {
-    if let Some(bad) = positions
-        .iter()
-        .position(|p| p.iter().any(|c| !c.is_finite()))
-    {
-        return Err(ExportError::format(
-            path,
-            format!("refusing to write a non-finite position (vertex {bad})"),
-        ));
-    }
+    check_frame(path, positions, positions.len())?;
     let normals = extras.normals.then(|| vertex_normals(positions, faces));
     write_atomically(path, |w| {
         writeln!(w, "# {comment}")?;

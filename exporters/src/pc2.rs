@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use crate::{temporary_path, write_f32s, ExportError};
+use crate::{check_frame, decode_frames, temporary_path, write_f32s, ExportError};
 
 const MAGIC: &[u8; 12] = b"POINTCACHE2\0";
 const HEADER: usize = 32;
@@ -49,20 +49,7 @@ impl Pc2Writer {
     }
 
     pub fn write_frame(&mut self, positions: &[[f32; 3]]) -> Result<(), ExportError> {
-        assert_eq!(
-            positions.len(),
-            self.vertices,
-            "frame has the wrong vertex count"
-        );
-        if let Some(bad) = positions
-            .iter()
-            .position(|p| p.iter().any(|c| !c.is_finite()))
-        {
-            return Err(ExportError::format(
-                &self.path,
-                format!("refusing to write a non-finite position (vertex {bad})"),
-            ));
-        }
+        check_frame(&self.path, positions, self.vertices)?;
         write_f32s(&mut self.file, positions, false).map_err(|e| ExportError::io(&self.path, e))?;
         self.samples += 1;
         Ok(())
@@ -128,16 +115,7 @@ pub fn read(path: &Path) -> Result<Pc2, ExportError> {
             format!("{} bytes, but {vertices} vertices × {samples} samples need {need} (truncated or wrong endianness?)", bytes.len()),
         ));
     }
-    let frames = (0..samples)
-        .map(|s| {
-            (0..vertices)
-                .map(|v| {
-                    let o = HEADER + (s * vertices + v) * 12;
-                    [float(o), float(o + 4), float(o + 8)]
-                })
-                .collect()
-        })
-        .collect();
+    let frames = decode_frames(&bytes, HEADER, samples, vertices, false);
     Ok(Pc2 {
         vertices,
         start: float(20),

@@ -8,7 +8,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::{temporary_path, ExportError};
+use crate::{check_frame, temporary_path, ExportError};
 
 pub struct UsdWriter {
     path: PathBuf,
@@ -80,25 +80,7 @@ impl UsdWriter {
         time_code: usize,
         positions: &[[f32; 3]],
     ) -> Result<(), ExportError> {
-        if positions.len() != self.vertices {
-            return Err(ExportError::format(
-                &self.path,
-                format!(
-                    "a frame of {} points in a mesh of {}",
-                    positions.len(),
-                    self.vertices
-                ),
-            ));
-        }
-        if let Some(bad) = positions
-            .iter()
-            .position(|p| p.iter().any(|c| !c.is_finite()))
-        {
-            return Err(ExportError::format(
-                &self.path,
-                format!("refusing to write a non-finite position (vertex {bad})"),
-            ));
-        }
+        check_frame(&self.path, positions, self.vertices)?;
         let points = list(
             positions
                 .iter()

@@ -6,7 +6,6 @@
 //! lowers the bound further. `stable_step` estimates it for a model.
 
 use super::{Environment, Solver, StepStats};
-use crate::collider::resolve_contacts;
 use crate::contact::{Contacts, CONTACT_FREQUENCY};
 use crate::forces;
 use crate::model::ClothModel;
@@ -87,20 +86,6 @@ impl Solver for ExplicitEuler {
                 x[i] += v[i] * h;
             }
         }
-        let impacts = resolve_contacts(
-            env.colliders,
-            &self.previous,
-            x,
-            v,
-            &model.pinned,
-            model.material.thickness,
-            model.material.friction,
-        );
-        StepStats {
-            substeps: 1,
-            newton_iterations: 0,
-            linear_iterations: 0,
-            contacts: self.contacts.len() + self.contacts.edges.len() + impacts,
-        }
+        super::finish_substep(model, env, &self.previous, state, &self.contacts, 0, 0)
     }
 }

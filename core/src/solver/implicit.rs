@@ -17,7 +17,6 @@
 use rayon::prelude::*;
 
 use super::{Environment, Solver, StepStats};
-use crate::collider::resolve_contacts;
 use crate::contact::{self, Contacts, STICK_SPEED};
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, MIN_PAR_LEN};
@@ -443,20 +442,14 @@ impl Solver for ImplicitEuler {
                 *v = self.velocity[i];
             }
         }
-        let impacts = resolve_contacts(
-            env.colliders,
+        super::finish_substep(
+            model,
+            env,
             &self.previous,
-            &mut state.positions,
-            &mut state.velocities,
-            &model.pinned,
-            model.material.thickness,
-            model.material.friction,
-        );
-        StepStats {
-            substeps: 1,
-            newton_iterations: newton,
-            linear_iterations: iterations,
-            contacts: self.contacts.len() + self.contacts.edges.len() + impacts,
-        }
+            state,
+            &self.contacts,
+            newton,
+            iterations,
+        )
     }
 }

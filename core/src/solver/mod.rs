@@ -86,6 +86,34 @@ impl std::ops::AddAssign for StepStats {
     }
 }
 
+/// The end of every solver's substep: the continuous pass for the impacts the substep did not
+/// stop (from `previous`, the positions at its start), and the substep's statistics.
+pub(crate) fn finish_substep(
+    model: &ClothModel,
+    env: &Environment,
+    previous: &[Vec3],
+    state: &mut ClothState,
+    contacts: &crate::contact::Contacts,
+    newton_iterations: usize,
+    linear_iterations: usize,
+) -> StepStats {
+    let impacts = crate::collider::resolve_contacts(
+        env.colliders,
+        previous,
+        &mut state.positions,
+        &mut state.velocities,
+        &model.pinned,
+        model.material.thickness,
+        model.material.friction,
+    );
+    StepStats {
+        substeps: 1,
+        newton_iterations,
+        linear_iterations,
+        contacts: contacts.len() + contacts.edges.len() + impacts,
+    }
+}
+
 pub trait Solver: Send {
     /// The name used in scene files and on the command line.
     fn name(&self) -> &'static str;

@@ -13,7 +13,6 @@
 use rayon::prelude::*;
 
 use super::{Environment, Solver, StepStats};
-use crate::collider::resolve_contacts;
 use crate::contact::{self, Contacts, STICK_SPEED};
 use crate::elements;
 use crate::forces;
@@ -334,21 +333,15 @@ impl Solver for VertexBlockDescent {
         }
         self.current = x;
         self.update = update;
-        let impacts = resolve_contacts(
-            env.colliders,
+        super::finish_substep(
+            model,
+            env,
             &self.previous,
-            &mut state.positions,
-            &mut state.velocities,
-            &model.pinned,
-            model.material.thickness,
-            model.material.friction,
-        );
-        StepStats {
-            substeps: 1,
-            newton_iterations: self.iterations,
-            linear_iterations: 0,
-            contacts: self.contacts.len() + self.contacts.edges.len() + impacts,
-        }
+            state,
+            &self.contacts,
+            self.iterations,
+            0,
+        )
     }
 }
 

@@ -12,7 +12,6 @@
 //! Constraints are projected in Gauss–Seidel order, one after another (serial).
 
 use super::{Environment, Solver, StepStats};
-use crate::collider::resolve_contacts;
 use crate::contact::{Contacts, CONTACT_FREQUENCY};
 use crate::elements;
 use crate::forces;
@@ -232,20 +231,14 @@ impl Solver for Xpbd {
                 v[i] = (x[i] - x0[i]) / h;
             }
         }
-        let impacts = resolve_contacts(
-            env.colliders,
+        super::finish_substep(
+            model,
+            env,
             &self.previous,
-            x,
-            v,
-            &model.pinned,
-            model.material.thickness,
-            model.material.friction,
-        );
-        StepStats {
-            substeps: 1,
-            newton_iterations: self.iterations,
-            linear_iterations: 0,
-            contacts: self.contacts.len() + self.contacts.edges.len() + impacts,
-        }
+            state,
+            &self.contacts,
+            self.iterations,
+            0,
+        )
     }
 }
