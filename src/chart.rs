@@ -92,92 +92,68 @@ fn skipped(
 /// Runs the chart of `scene` at `subdivisions` for `methods`.
 pub fn run(scene: &str, methods: &[Method], subdivisions: usize) -> Result<Vec<ChartPoint>> {
     let frame_time = 1.0 / 25.0;
-    let stable = |model: &weft_core::ClothModel| (frame_time / stable_step(model)).ceil() as usize;
+    let tablecloth = scene == "tablecloth";
+    // The model (for explicit Euler's stable step) and, for the tablecloth, the converged run.
+    let (model, reference) = if tablecloth {
+        let (_, mesh) = crate::demo::tablecloth(subdivisions)?;
+        let model = weft_core::ClothModel::new(
+            &mesh.mesh,
+            &weft_presets::get("cotton")?.material,
+            &[],
+            Default::default(),
+        )?;
+        let reference = bench::tablecloth_with_positions(subdivisions, |s| {
+            s.solver.substeps = 64;
+        })?;
+        (model, Some(reference))
+    } else if SCENES.contains(&scene) {
+        (references::model(scene, subdivisions)?, None)
+    } else {
+        anyhow::bail!(
+            "unknown chart scene `{scene}` (known: {})",
+            SCENES.join(", ")
+        );
+    };
+    let needed = (frame_time / stable_step(&model)).ceil() as usize;
     let mut points = Vec::new();
-    match scene {
-        "tablecloth" => {
-            let (reference, reference_x) = bench::tablecloth_with_positions(subdivisions, |s| {
-                s.solver.substeps = 64;
-            })?;
-            let (_, mesh) = crate::demo::tablecloth(subdivisions)?;
-            let model = weft_core::ClothModel::new(
-                &mesh.mesh,
-                &weft_presets::get("cotton")?.material,
-                &[],
-                Default::default(),
-            )?;
-            for &method in methods {
-                let needed = stable(&model);
-                if method == Method::Explicit && needed > EXPLICIT_SUBSTEP_LIMIT {
-                    points.push(skipped(
-                        scene,
-                        method,
-                        subdivisions,
-                        needed,
-                        format!("not run: explicit Euler needs {needed} substeps per frame here"),
-                    ));
-                    continue;
-                }
-                for settings in ladder(method, needed) {
+    for &method in methods {
+        if method == Method::Explicit && needed > EXPLICIT_SUBSTEP_LIMIT {
+            let why = format!("not run: explicit Euler needs {needed} substeps per frame here");
+            points.push(skipped(scene, method, subdivisions, needed, why));
+            continue;
+        }
+        for settings in ladder(method, needed) {
+            let mut point = skipped(
+                scene,
+                method,
+                subdivisions,
+                settings.substeps,
+                String::new(),
+            );
+            point.iterations = settings.iterations;
+            match &reference {
+                Some((reference, reference_x)) => {
                     let (r, x) = bench::tablecloth_with_positions(subdivisions, |s| {
                         s.solver = settings.clone();
                     })?;
-                    points.push(ChartPoint {
-                        scene: scene.into(),
-                        solver: method.name().into(),
-                        subdivisions,
-                        substeps: settings.substeps,
-                        iterations: settings.iterations,
-                        wall_s: r.wall_s,
-                        error: rms_distance(&x, &reference_x),
-                        drape_coefficient: Some(r.drape_coefficient),
-                        drape_error: Some(
-                            (r.drape_coefficient - reference.drape_coefficient).abs(),
-                        ),
-                        unstable: r.unstable,
-                    });
+                    point.wall_s = r.wall_s;
+                    point.error = rms_distance(&x, reference_x);
+                    point.drape_coefficient = Some(r.drape_coefficient);
+                    point.drape_error =
+                        Some((r.drape_coefficient - reference.drape_coefficient).abs());
+                    point.unstable = r.unstable;
                 }
+                None => match references::run(scene, &settings, subdivisions) {
+                    Ok(o) => {
+                        point.wall_s = o.wall_s;
+                        point.error = o.relative_error;
+                        point.unstable = None;
+                    }
+                    Err(e) => point.unstable = Some(format!("{e:#}")),
+                },
             }
+            points.push(point);
         }
-        "cantilever" | "catenary" => {
-            let model = references::model(scene, subdivisions)?;
-            for &method in methods {
-                let needed = stable(&model);
-                if method == Method::Explicit && needed > EXPLICIT_SUBSTEP_LIMIT {
-                    points.push(skipped(
-                        scene,
-                        method,
-                        subdivisions,
-                        needed,
-                        format!("not run: explicit Euler needs {needed} substeps per frame here"),
-                    ));
-                    continue;
-                }
-                for settings in ladder(method, needed) {
-                    let (wall_s, error, unstable) =
-                        match references::run(scene, &settings, subdivisions) {
-                            Ok(o) => (o.wall_s, o.relative_error, None),
-                            Err(e) => (f64::NAN, f64::NAN, Some(format!("{e:#}"))),
-                        };
-                    points.push(ChartPoint {
-                        scene: scene.into(),
-                        solver: method.name().into(),
-                        subdivisions,
-                        substeps: settings.substeps,
-                        iterations: settings.iterations,
-                        wall_s,
-                        error,
-                        drape_coefficient: None,
-                        drape_error: None,
-                        unstable,
-                    });
-                }
-            }
-        }
-        other => anyhow::bail!(
-            "unknown chart scene `{other}` (known: {})",
-            SCENES.join(", ")
-        ),
     }
     Ok(points)
 }
