@@ -146,6 +146,9 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
                 &output.up,
                 1.0 / output.scale,
             )?;
+            if let Some(l) = &c.imported.obj_layout {
+                w.texture_coordinates(&l.texcoords, &l.face_texcoords);
+            }
             w.write_frame(0, &rest)?;
             usd.push(w);
             files.push(path);

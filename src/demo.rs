@@ -16,13 +16,23 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
         bail!("--subdivisions must be at least 1");
     }
     let mesh = grid(2.4, n, 1.1);
-    let faces = mesh.triangles.iter().map(|t| t.to_vec()).collect();
+    let faces: Vec<Vec<u32>> = mesh.triangles.iter().map(|t| t.to_vec()).collect();
+    // The grid's UVs, as an OBJ of it would carry them, so the demo's caches come textured.
+    let layout = mesh.uvs.as_ref().map(|uvs| weft_importers::ObjLayout {
+        texcoords: uvs.clone(),
+        face_texcoords: faces
+            .iter()
+            .map(|f| f.iter().map(|&v| Some(v)).collect())
+            .collect(),
+        normals: true,
+        statements: vec![(0, "g tablecloth".into())],
+    });
     let imported = ImportedMesh {
         file_to_sim: (0..mesh.positions.len() as u32).collect(),
         triangle_face: (0..mesh.triangles.len() as u32).collect(),
         file_faces: faces,
         mesh,
-        obj_layout: None,
+        obj_layout: layout,
     };
     let scene = Scene {
         frames: 100,

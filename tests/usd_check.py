@@ -42,7 +42,13 @@ for s, code in enumerate(codes):
             ulp = math.ulp(struct.unpack("<f", struct.pack("<f", ours))[0]) * 2 ** 29 if ours else 1e-45
             worst_ulps = max(worst_ulps, abs(theirs - ours) / ulp)
 assert worst_ulps <= 1.0, f"points differ by {worst_ulps} ulp"
+st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+uv = "no texture coordinates"
+if st:
+    assert st.GetInterpolation() == UsdGeom.Tokens.faceVarying, st.GetInterpolation()
+    assert len(st.GetIndices()) == sum(counts), (len(st.GetIndices()), sum(counts))
+    uv = f"{len(st.Get())} face-varying texture coordinates"
 print(
     f"usd-core {'.'.join(map(str, Usd.GetVersion()))} read {usda}: {samples} time samples of "
-    f"{vertices} points at {fps:g} fps equal the PC2 cache (worst {worst_ulps:g} ulp)"
+    f"{vertices} points at {fps:g} fps equal the PC2 cache (worst {worst_ulps:g} ulp), {uv}"
 )

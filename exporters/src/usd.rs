@@ -16,6 +16,8 @@ pub struct UsdWriter {
     file: BufWriter<File>,
     vertices: usize,
     frames: usize,
+    /// `primvars:st` lines, written after the points.
+    texture: Option<String>,
 }
 
 /// A valid USD prim name from `name` (letters, digits and `_`, not starting with a digit).
@@ -71,7 +73,29 @@ impl UsdWriter {
             file,
             vertices,
             frames: 0,
+            texture: None,
         })
+    }
+
+    /// Adds texture coordinates as `primvars:st`, face-varying (one index per face corner, in
+    /// face order), so UV seams survive. Ignored unless every corner has one.
+    pub fn texture_coordinates(&mut self, texcoords: &[[f64; 2]], corners: &[Vec<Option<u32>>]) {
+        let Some(indices) = corners
+            .iter()
+            .flatten()
+            .copied()
+            .collect::<Option<Vec<u32>>>()
+        else {
+            return;
+        };
+        if indices.is_empty() || indices.iter().any(|&i| i as usize >= texcoords.len()) {
+            return;
+        }
+        self.texture = Some(format!(
+            "        texCoord2f[] primvars:st = [{}] (\n            interpolation = \"faceVarying\"\n        )\n        int[] primvars:st:indices = [{}]\n",
+            list(texcoords.iter().map(|t| format!("({}, {})", t[0] as f32, t[1] as f32))),
+            list(indices.iter())
+        ));
     }
 
     /// Adds the points at `time_code` (a frame number).
@@ -98,10 +122,15 @@ impl UsdWriter {
             path,
             tmp,
             mut file,
+            texture,
             ..
         } = self;
         let done = (|| {
-            file.write_all(b"        }\n    }\n}\n")?;
+            file.write_all(b"        }\n")?;
+            if let Some(t) = &texture {
+                file.write_all(t.as_bytes())?;
+            }
+            file.write_all(b"    }\n}\n")?;
             file.into_inner().map_err(|e| e.into_error())?.sync_all()?;
             std::fs::rename(&tmp, &path)
         })();
