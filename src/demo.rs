@@ -61,6 +61,7 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
             friction: Some(0.8),
             thickness: 0.0,
         }],
+        presets: Vec::new(),
     };
     Ok((scene, imported))
 }

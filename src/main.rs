@@ -32,6 +32,20 @@ enum Command {
     Inspect(InspectArgs),
     /// Turn one cache format into another (PC2, MDD, USD, or a folder of OBJ frames).
     Convert(ConvertArgs),
+    /// List the material presets, or show one with its units and sources.
+    Presets(PresetsArgs),
+}
+
+#[derive(Args)]
+struct PresetsArgs {
+    /// `list`, or `show NAME`.
+    #[arg(default_value = "list")]
+    action: String,
+    /// The preset to show.
+    name: Option<String>,
+    /// Folders of user presets (TOML) besides the built-in ones.
+    #[arg(long)]
+    presets: Vec<PathBuf>,
 }
 
 #[derive(Args)]
@@ -164,6 +178,9 @@ struct BakeArgs {
     /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, obj-plain, usd, gltf, or all.
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<String>>,
+    /// Folders of user presets (TOML) besides the built-in ones and the scene's.
+    #[arg(long)]
+    presets: Vec<PathBuf>,
     /// Up axis of the files written: y, or z for packages that want Z-up (overrides the scene).
     #[arg(long, value_parser = ["y", "z"])]
     up: Option<String>,
@@ -216,17 +233,24 @@ fn run() -> Result<()> {
             Ok(())
         }
         Command::Convert(a) => convert_command(a),
+        Command::Presets(a) => presets_command(a),
     }
 }
 
 fn bake_command(a: BakeArgs) -> Result<()> {
     let mut loaded: LoadedScene = match (&a.scene, &a.demo) {
-        (Some(path), _) => Scene::load(path)?,
+        (Some(path), _) => Scene::load_with_presets(path, &a.presets)?,
         (None, Some(name)) => {
             if let Some(dir) = &a.write_scene {
                 return write_scene(name, a.subdivisions, dir);
             }
-            demo::load(name, a.subdivisions)?
+            if a.presets.is_empty() {
+                demo::load(name, a.subdivisions)?
+            } else {
+                let (mut scene, mesh) = demo::tablecloth(a.subdivisions)?;
+                scene.presets = a.presets.clone();
+                scene.build(vec![mesh])?
+            }
         }
         (None, None) => unreachable!("clap requires a scene or --demo"),
     };
@@ -429,5 +453,23 @@ fn convert_command(a: ConvertArgs) -> Result<()> {
         cache.vertices,
         cache.frames.len()
     );
+    Ok(())
+}
+
+fn presets_command(a: PresetsArgs) -> Result<()> {
+    let mut library = weft_presets::Library::built_in();
+    for dir in &a.presets {
+        library = library.with_folder(dir)?;
+    }
+    match (a.action.as_str(), &a.name) {
+        ("list", None) => {
+            for p in library.all() {
+                println!("{:<12} {}", p.name, p.description);
+            }
+        }
+        ("show", Some(name)) => println!("{}", library.get(name)?.describe()),
+        ("show", None) => bail!("`weft presets show` needs a preset name"),
+        (other, _) => bail!("unknown presets action `{other}` (known: list, show NAME)"),
+    }
     Ok(())
 }

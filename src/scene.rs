@@ -32,6 +32,21 @@ pub struct Scene {
     pub cloths: Vec<ClothSpec>,
     #[serde(default, rename = "collider")]
     pub colliders: Vec<ColliderSpec>,
+    /// Folders of user presets (`*.toml`, as in `presets/fabrics/`), relative to the scene file;
+    /// a user preset replaces a built-in one of the same name.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub presets: Vec<PathBuf>,
+}
+
+impl Scene {
+    /// The built-in presets plus those of the scene's preset folders.
+    pub fn preset_library(&self) -> Result<weft_presets::Library> {
+        let mut library = weft_presets::Library::built_in();
+        for dir in &self.presets {
+            library = library.with_folder(dir)?;
+        }
+        Ok(library)
+    }
 }
 
 /// The cache formats a bake can write.
@@ -287,22 +302,33 @@ impl Scene {
 
     /// Reads a scene file and everything it refers to.
     pub fn load(path: &Path) -> Result<LoadedScene> {
+        Scene::load_with_presets(path, &[])
+    }
+
+    /// `load`, with more preset folders (from the command line) after the scene's own.
+    pub fn load_with_presets(path: &Path, extra_presets: &[PathBuf]) -> Result<LoadedScene> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read scene file {}", path.display()))?;
-        let scene = Scene::parse(path, &text)?;
+        let mut scene = Scene::parse(path, &text)?;
         let base = path.parent().unwrap_or(Path::new("."));
         let mut meshes = Vec::new();
         for c in &scene.cloths {
             meshes.push(weft_importers::load(&base.join(&c.mesh))?);
         }
+        for dir in &mut scene.presets {
+            *dir = base.join(&*dir);
+        }
+        scene.presets.extend_from_slice(extra_presets);
         scene.build(meshes)
     }
 
     /// Builds models from already-imported meshes, one per `[[cloth]]`, in order.
     pub fn build(self, meshes: Vec<ImportedMesh>) -> Result<LoadedScene> {
         let mut cloths = Vec::new();
+        let library = self.preset_library()?;
         for (spec, imported) in self.cloths.iter().zip(meshes) {
-            let preset = weft_presets::get(&spec.preset)
+            let preset = library
+                .get(&spec.preset)
                 .with_context(|| format!("cloth `{}`", spec.name))?;
             let material = spec.material.apply(&preset.material);
             let mut pins = Vec::new();

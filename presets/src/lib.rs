@@ -56,18 +56,89 @@ pub fn built_in() -> Vec<Preset> {
 
 /// The built-in preset of that name.
 pub fn get(name: &str) -> Result<Preset, PresetError> {
-    let all = built_in();
-    all.iter()
-        .find(|p| p.name == name)
-        .cloned()
-        .ok_or_else(|| PresetError::Unknown {
-            name: name.into(),
-            known: all
-                .iter()
-                .map(|p| p.name.as_str())
-                .collect::<Vec<_>>()
-                .join(", "),
-        })
+    Library::built_in().get(name)
+}
+
+/// The presets a scene can use: the built-in ones, then those of user folders (a user preset of
+/// the same name replaces the built-in one).
+#[derive(Clone, Debug)]
+pub struct Library {
+    presets: Vec<Preset>,
+}
+
+impl Library {
+    pub fn built_in() -> Self {
+        Library {
+            presets: built_in(),
+        }
+    }
+
+    /// Adds every `*.toml` preset in `dir`; a bad file is an error that names it.
+    pub fn with_folder(mut self, dir: &std::path::Path) -> Result<Self, PresetError> {
+        let invalid = |message: String| PresetError::Invalid {
+            file: dir.display().to_string(),
+            message,
+        };
+        let entries = std::fs::read_dir(dir).map_err(|e| invalid(e.to_string()))?;
+        let mut files: Vec<_> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .collect();
+        files.sort();
+        for f in files {
+            let text = std::fs::read_to_string(&f).map_err(|e| PresetError::Invalid {
+                file: f.display().to_string(),
+                message: e.to_string(),
+            })?;
+            let preset = parse(&f.display().to_string(), &text)?;
+            self.presets.retain(|p| p.name != preset.name);
+            self.presets.push(preset);
+        }
+        self.presets.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok(self)
+    }
+
+    pub fn all(&self) -> &[Preset] {
+        &self.presets
+    }
+
+    pub fn get(&self, name: &str) -> Result<Preset, PresetError> {
+        self.presets
+            .iter()
+            .find(|p| p.name == name)
+            .cloned()
+            .ok_or_else(|| PresetError::Unknown {
+                name: name.into(),
+                known: self
+                    .presets
+                    .iter()
+                    .map(|p| p.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+}
+
+impl Preset {
+    /// The preset's parameters with their units, one per line, then its sources.
+    pub fn describe(&self) -> String {
+        let m = &self.material;
+        let rows = [
+            ("density", m.density, "kg/m²"),
+            ("stretch", m.stretch, "N/m"),
+            ("shear", m.shear, "N/m"),
+            ("bending", m.bending, "N·m"),
+            ("bending_hysteresis", m.bending_hysteresis, "N·m/m"),
+            ("damping", m.damping, "s"),
+            ("friction", m.friction, ""),
+            ("thickness", m.thickness, "m"),
+        ];
+        let mut out = format!("{}: {}\n", self.name, self.description);
+        for (name, value, unit) in rows {
+            out += &format!("  {name:<19} {value:>10.4e} {unit}\n");
+        }
+        out + &format!("  source: {}", self.source)
+    }
 }
 
 #[cfg(test)]

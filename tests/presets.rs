@@ -1,0 +1,36 @@
+//! Presets: user folders next to the built-in ones, in scene files and on the command line.
+
+#[test]
+fn a_scene_uses_a_user_preset_and_a_bad_one_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let fabrics = dir.path().join("fabrics");
+    std::fs::create_dir(&fabrics).unwrap();
+    let felt = "name = \"felt\"\ndescription = \"Wool felt\"\nsource = \"estimated\"\n[material]\ndensity = 0.6\nstretch = 3000.0\nshear = 200.0\nbending = 2e-4\ndamping = 2e-3\nfriction = 0.9\nthickness = 3e-3\n";
+    std::fs::write(fabrics.join("felt.toml"), felt).unwrap();
+    std::fs::write(
+        dir.path().join("sheet.obj"),
+        "v 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\nf 1 2 3 4\n",
+    )
+    .unwrap();
+    let scene = "presets = [\"fabrics\"]\n[[cloth]]\nname = \"s\"\nmesh = \"sheet.obj\"\npreset = \"felt\"\n";
+    std::fs::write(dir.path().join("scene.toml"), scene).unwrap();
+    let loaded = weft::scene::Scene::load(&dir.path().join("scene.toml")).unwrap();
+    assert_eq!(loaded.cloths[0].model.material.density, 0.6);
+    // A user preset of a built-in name replaces it; a bad one names its file and parameter.
+    std::fs::write(
+        fabrics.join("bad.toml"),
+        felt.replace("felt", "cotton")
+            .replace("density = 0.6", "density = -1.0"),
+    )
+    .unwrap();
+    let err = weft::scene::Scene::load(&dir.path().join("scene.toml"))
+        .err()
+        .expect("a bad preset must be refused");
+    let text = format!("{err:#}");
+    assert!(
+        text.contains("bad.toml") && text.contains("density"),
+        "{text}"
+    );
+    let library = weft_presets::Library::built_in();
+    assert!(library.get("cotton").unwrap().describe().contains("N·m/m"));
+}
