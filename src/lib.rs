@@ -10,6 +10,7 @@ pub mod demo;
 pub mod references;
 pub mod scene;
 pub mod stability;
+pub mod textile;
 
 pub use weft_core as core;
 pub use weft_exporters as exporters;

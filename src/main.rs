@@ -34,6 +34,25 @@ enum Command {
     Convert(ConvertArgs),
     /// List the material presets, or show one with its units and sources.
     Presets(PresetsArgs),
+    /// Run a textile test on a preset: `cantilever` (Peirce / ASTM D1388).
+    TestFabric(TestFabricArgs),
+}
+
+#[derive(Args)]
+struct TestFabricArgs {
+    /// The test: cantilever.
+    test: String,
+    /// The preset to test.
+    preset: String,
+    /// Elements along the strip.
+    #[arg(long, default_value_t = 40)]
+    segments: usize,
+    /// One JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Folders of user presets (TOML) besides the built-in ones.
+    #[arg(long)]
+    presets: Vec<PathBuf>,
 }
 
 #[derive(Args)]
@@ -234,6 +253,7 @@ fn run() -> Result<()> {
         }
         Command::Convert(a) => convert_command(a),
         Command::Presets(a) => presets_command(a),
+        Command::TestFabric(a) => test_fabric_command(a),
     }
 }
 
@@ -470,6 +490,36 @@ fn presets_command(a: PresetsArgs) -> Result<()> {
         ("show", Some(name)) => println!("{}", library.get(name)?.describe()),
         ("show", None) => bail!("`weft presets show` needs a preset name"),
         (other, _) => bail!("unknown presets action `{other}` (known: list, show NAME)"),
+    }
+    Ok(())
+}
+
+fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
+    let mut library = weft_presets::Library::built_in();
+    for dir in &a.presets {
+        library = library.with_folder(dir)?;
+    }
+    let preset = library.get(&a.preset)?;
+    match a.test.as_str() {
+        "cantilever" => {
+            let r = weft::textile::cantilever(&preset, &Default::default(), a.segments.max(2))?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{}: overhang {:.2} mm at {}° (elastica {:.2} mm, {:.2} % apart), bending length {:.2} mm, flexural rigidity G = {:.3e} N·m (preset B = {:.3e} N·m)",
+                    r.preset,
+                    r.overhang_m * 1e3,
+                    weft::textile::PEIRCE_ANGLE,
+                    r.elastica_overhang_m * 1e3,
+                    r.relative_error * 100.0,
+                    r.bending_length_m * 1e3,
+                    r.flexural_rigidity_nm,
+                    r.preset_bending_nm
+                );
+            }
+        }
+        other => bail!("unknown textile test `{other}` (known: cantilever)"),
     }
     Ok(())
 }

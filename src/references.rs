@@ -199,22 +199,39 @@ pub fn catenary_model(segments: usize, length: f64) -> (TriMesh, ClothModel) {
 /// per unit length (large deflection: B θ'' = −q (L − s) cos θ, θ(0) = 0, θ'(L) = 0), found by
 /// shooting on the root moment with RK4.
 pub fn elastica_tip(length: f64, b: f64, q: f64) -> f64 {
+    elastica_tip_position(length, b, q).1
+}
+
+/// The cantilever's tip as (horizontal reach, deflection), m: see `elastica_tip`.
+pub fn elastica_tip_position(length: f64, b: f64, q: f64) -> (f64, f64) {
     let steps = 4000;
     let ds = length / steps as f64;
-    // State (θ, M, deflection); returns the state at the tip for root moment m0.
+    // State (θ, M, deflection, reach); returns the state at the tip for root moment m0.
     let shoot = |m0: f64| {
-        let rate = |s: f64, y: [f64; 3]| [y[1] / b, -q * (length - s) * y[0].cos(), y[0].sin()];
-        let mut y = [0.0, m0, 0.0];
+        let rate = |s: f64, y: [f64; 4]| {
+            [
+                y[1] / b,
+                -q * (length - s) * y[0].cos(),
+                y[0].sin(),
+                y[0].cos(),
+            ]
+        };
+        let mut y = [0.0, m0, 0.0, 0.0];
         for k in 0..steps {
             let s = k as f64 * ds;
-            let add = |y: [f64; 3], d: [f64; 3], f: f64| {
-                [y[0] + d[0] * f, y[1] + d[1] * f, y[2] + d[2] * f]
+            let add = |y: [f64; 4], d: [f64; 4], f: f64| {
+                [
+                    y[0] + d[0] * f,
+                    y[1] + d[1] * f,
+                    y[2] + d[2] * f,
+                    y[3] + d[3] * f,
+                ]
             };
             let k1 = rate(s, y);
             let k2 = rate(s + ds / 2.0, add(y, k1, ds / 2.0));
             let k3 = rate(s + ds / 2.0, add(y, k2, ds / 2.0));
             let k4 = rate(s + ds, add(y, k3, ds));
-            for i in 0..3 {
+            for i in 0..4 {
                 y[i] += ds / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             }
         }
@@ -230,7 +247,8 @@ pub fn elastica_tip(length: f64, b: f64, q: f64) -> f64 {
             lo = mid;
         }
     }
-    shoot(0.5 * (lo + hi))[2]
+    let y = shoot(0.5 * (lo + hi));
+    (y[3], y[2])
 }
 
 /// The cantilever's material: cotton's density, a card-like bending rigidity so that 20 cm of
@@ -267,17 +285,40 @@ const CANTILEVER_LENGTH: f64 = 0.2;
 
 /// The cantilever's strip, its first segment (x ≤ 0) pinned.
 pub fn cantilever_model(segments: usize) -> (TriMesh, ClothModel) {
-    let length = CANTILEVER_LENGTH;
+    strip_model(segments, CANTILEVER_LENGTH, &cantilever_material())
+}
+
+/// A strip of `material` with `length` free beyond a clamped first segment (x ≤ 0), 2 cm wide
+/// or four elements where those are shorter (very thin triangles bend poorly).
+pub fn strip_model(segments: usize, length: f64, material: &Material) -> (TriMesh, ClothModel) {
     let ds = length / segments as f64;
+    let width = (4.0 * ds).min(0.02);
     let mesh = sheet(segments + 1, 1, |u, v| {
-        Vec3::new(-ds + u * (length + ds), 1.0, 0.02 * v)
+        Vec3::new(-ds + u * (length + ds), 1.0, width * v)
     });
     let pins: Vec<u32> = (0..mesh.positions.len() as u32)
         .filter(|&i| mesh.positions[i as usize].x < 1e-9)
         .collect();
-    let model = ClothModel::new(&mesh, &cantilever_material(), &pins, BendingModel::Hinges)
-        .expect("valid strip");
+    let model = ClothModel::new(&mesh, material, &pins, BendingModel::Hinges).expect("valid strip");
     (mesh, model)
+}
+
+/// Settles a clamped strip of `material` with `length` free and returns its tip's (reach, drop), m.
+pub fn settled_tip(
+    settings: &SolverSettings,
+    segments: usize,
+    length: f64,
+    material: &Material,
+) -> Result<(f64, f64), Unstable> {
+    let (mesh, model) = strip_model(segments, length, material);
+    let mut w = world(settings, settling_air());
+    w.add_cloth("strip", model);
+    settle(&mut w, 1e-4, 25, 500)?;
+    let end = &mesh.groups["edge_u1"];
+    let x = &w.cloths[0].state.positions;
+    let n = end.len() as f64;
+    let reach = end.iter().map(|&i| x[i as usize].x).sum::<f64>() / n;
+    Ok((reach, tip_drop(&mesh, &w)))
 }
 
 /// How far the free end (the last column) has dropped, m.

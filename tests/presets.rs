@@ -34,3 +34,29 @@ fn a_scene_uses_a_user_preset_and_a_bad_one_is_refused() {
     let library = weft_presets::Library::built_in();
     assert!(library.get("cotton").unwrap().describe().contains("N·m/m"));
 }
+
+/// The Peirce / ASTM D1388 cantilever test on the presets: the simulated overhang matches the
+/// elastica's within 3 % at 10, 20 and 40 elements, the recovered rigidity G = W c³ is the
+/// preset's bending rigidity within 10 % (Peirce's formula is itself an approximation), and the
+/// stiffer fabric needs the longer overhang.
+#[test]
+fn the_cantilever_test_recovers_each_presets_rigidity() {
+    let settings = weft_core::SolverSettings::default();
+    let mut overhangs = Vec::new();
+    for name in ["silk", "cotton", "denim"] {
+        let preset = weft_presets::get(name).unwrap();
+        for n in [10, 20, 40] {
+            let r = weft::textile::cantilever(&preset, &settings, n).unwrap();
+            assert!(r.relative_error < 0.03, "{name} at {n}: {r:?}");
+            let ratio = r.flexural_rigidity_nm / r.preset_bending_nm;
+            assert!((ratio - 1.0).abs() < 0.1, "{name} at {n}: G/B = {ratio}");
+            if n == 20 {
+                overhangs.push(r.overhang_m);
+            }
+        }
+    }
+    assert!(
+        overhangs[0] < overhangs[1] && overhangs[1] < overhangs[2],
+        "{overhangs:?}"
+    );
+}
