@@ -476,11 +476,17 @@ fn convert_command(a: ConvertArgs) -> Result<()> {
     Ok(())
 }
 
-fn presets_command(a: PresetsArgs) -> Result<()> {
+/// The built-in presets plus those of `folders`.
+fn preset_library(folders: &[PathBuf]) -> Result<weft_presets::Library> {
     let mut library = weft_presets::Library::built_in();
-    for dir in &a.presets {
+    for dir in folders {
         library = library.with_folder(dir)?;
     }
+    Ok(library)
+}
+
+fn presets_command(a: PresetsArgs) -> Result<()> {
+    let library = preset_library(&a.presets)?;
     match (a.action.as_str(), &a.name) {
         ("list", None) => {
             for p in library.all() {
@@ -495,10 +501,7 @@ fn presets_command(a: PresetsArgs) -> Result<()> {
 }
 
 fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
-    let mut library = weft_presets::Library::built_in();
-    for dir in &a.presets {
-        library = library.with_folder(dir)?;
-    }
+    let library = preset_library(&a.presets)?;
     let preset = library.get(&a.preset)?;
     match a.test.as_str() {
         "cantilever" => {
