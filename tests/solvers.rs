@@ -198,3 +198,56 @@ fn every_solver_is_deterministic_across_thread_counts() {
         );
     }
 }
+
+/// Air: a flat sheet falling in still air reaches the terminal speed √(2 ρ_cloth g / (ρ C_d))
+/// (1.4296 m/s for cotton), in every solver; in an updraft of that speed it hovers.
+#[test]
+fn a_falling_sheet_reaches_terminal_speed_and_hovers_in_an_updraft() {
+    let terminal = (2.0f64 * 0.15 * 9.81 / (1.2 * 1.2)).sqrt();
+    let fall = |method: Method, substeps: usize, wind: f64| {
+        let mesh = weft_core::mesh::grid(1.0, 8, 100.0);
+        let model = weft_core::ClothModel::new(
+            &mesh,
+            &weft_core::Material::cotton(),
+            &[],
+            weft_core::BendingModel::Hinges,
+        )
+        .unwrap();
+        let mut w = World::new(
+            Vec3::new(0.0, -9.81, 0.0),
+            vec![],
+            settings(method, substeps, 10),
+        );
+        w.air = Air {
+            wind: [0.0, wind, 0.0],
+            ..Air::default()
+        };
+        w.add_cloth("sheet", model);
+        for _ in 0..50 {
+            w.step_frame(0.04).unwrap();
+        }
+        let c = &w.cloths[0];
+        let v =
+            c.state.velocities.iter().map(|v| v.y).sum::<f64>() / c.state.velocities.len() as f64;
+        -v
+    };
+    // VBD: 3 %. Its Chebyshev acceleration overshoots what one sweep already solves exactly (the
+    // drag is per particle) and 10 sweeps leave about 1 % of a step's correction.
+    for (method, substeps, tolerance) in [
+        (Method::Implicit, 16, 0.01),
+        (Method::Xpbd, 16, 0.01),
+        (Method::Vbd, 16, 0.03),
+        (Method::Explicit, 400, 0.01),
+    ] {
+        let v = fall(method, substeps, 0.0);
+        assert!(
+            (v - terminal).abs() < tolerance * terminal,
+            "{method:?}: {v} m/s, expected {terminal}"
+        );
+        let hover = fall(method, substeps, terminal);
+        assert!(
+            hover.abs() < tolerance * terminal,
+            "{method:?} in the updraft: {hover} m/s"
+        );
+    }
+}

@@ -50,17 +50,19 @@ pub fn area_normals(model: &ClothModel, x: &[Vec3], out: &mut [Vec3]) {
     }
 }
 
-/// The air's drag coefficient on a particle: f = −c (v·n) n with c = (½ ρ C_d |v·n| + η) A.
-/// Returns (c, n); c = 0 in vacuum.
+/// The air's drag coefficient on a particle moving at `v`: f = −c ((v − w)·n) n with
+/// c = (½ ρ C_d |(v − w)·n| + η) A, w the wind. Returns (c, n, n·w); c = 0 in vacuum.
 #[inline]
-pub fn drag(air: &Air, area_normal: &Vec3, v: &Vec3) -> (f64, Vec3) {
+pub fn drag(air: &Air, area_normal: &Vec3, v: &Vec3) -> (f64, Vec3, f64) {
     let area = area_normal.norm();
     if !air.acts() || area == 0.0 {
-        return (0.0, Vec3::zeros());
+        return (0.0, Vec3::zeros(), 0.0);
     }
     let n = area_normal / area;
-    let c = (0.5 * air.density * air.drag_coefficient * v.dot(&n).abs() + air.viscosity) * area;
-    (c, n)
+    let wind = air.wind().dot(&n);
+    let relative = v.dot(&n) - wind;
+    let c = (0.5 * air.density * air.drag_coefficient * relative.abs() + air.viscosity) * area;
+    (c, n, wind)
 }
 
 /// The elastic energy of every spring, hinge and shear element at `x`, J.

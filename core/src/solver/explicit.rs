@@ -72,10 +72,10 @@ impl Solver for ExplicitEuler {
         if env.air.acts() {
             forces::area_normals(model, x, &mut self.area_normal);
             for i in 0..x.len() {
-                let (c, n) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
-                // Drag may at most stop the normal motion within the step.
+                let (c, n, wind) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
+                // Drag may at most bring the normal motion to the wind's within the step.
                 let c = c.min(model.lumped_mass[i] / h);
-                self.force[i] -= n * (c * v[i].dot(&n));
+                self.force[i] -= n * (c * (v[i].dot(&n) - wind));
             }
         }
         self.contacts.add_forces(model, v, h, &mut self.force);

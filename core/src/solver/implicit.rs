@@ -334,9 +334,9 @@ impl Solver for ImplicitEuler {
                 let d = self.pattern.diagonal[i] as usize;
                 self.values[d] += Block::identity() * m;
                 if air {
-                    let (c, nrm) = forces::drag(&env.air, &self.area_normal[i], &v0[i]);
+                    let (c, nrm, wind) = forces::drag(&env.air, &self.area_normal[i], &v0[i]);
                     self.values[d] += nrm * nrm.transpose() * (h * c);
-                    self.rhs[i] -= nrm * (h * c * self.velocity[i].dot(&nrm));
+                    self.rhs[i] -= nrm * (h * c * (self.velocity[i].dot(&nrm) - wind));
                 }
             }
             // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n, and friction

@@ -28,7 +28,7 @@ pub struct Environment<'a> {
 }
 
 /// Still air: each particle feels the pressure drag of its share of the cloth moving through it,
-/// f = −(½ ρ C_d |v·n| + η) A (v·n) n (the seed's Formula 17 with no wind, plus an optional
+/// f = −(½ ρ C_d |u·n| + η) A (u·n) n with u = v − wind (the seed's Formula 17, plus an optional
 /// linear, viscous part η), with A one third of the area of its triangles and n its normal.
 /// `density = 0` and `viscosity = 0` is vacuum. A large η settles a scene to its static
 /// equilibrium quickly without changing that equilibrium (dynamic relaxation).
@@ -41,6 +41,8 @@ pub struct Air {
     pub drag_coefficient: f64,
     /// Linear drag per area and normal speed, N·s/m³ (0 for real air at cloth speeds).
     pub viscosity: f64,
+    /// The air's own velocity (wind), m/s: drag acts on the cloth's velocity relative to it.
+    pub wind: [f64; 3],
 }
 
 impl Default for Air {
@@ -49,6 +51,7 @@ impl Default for Air {
             density: 1.2,
             drag_coefficient: 1.2,
             viscosity: 0.0,
+            wind: [0.0; 3],
         }
     }
 }
@@ -59,12 +62,17 @@ impl Air {
             density: 0.0,
             drag_coefficient: 0.0,
             viscosity: 0.0,
+            wind: [0.0; 3],
         }
     }
 
     /// Whether the air exerts any force.
     pub fn acts(&self) -> bool {
         self.density > 0.0 || self.viscosity > 0.0
+    }
+
+    pub fn wind(&self) -> Vec3 {
+        Vec3::from(self.wind)
     }
 }
 

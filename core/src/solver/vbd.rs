@@ -102,8 +102,8 @@ pub struct VertexBlockDescent {
     inertia_target: Vec<Vec3>,
     previous: Vec<Vec3>,
     area_normal: Vec<Vec3>,
-    /// Air drag coefficient and normal per particle, from v₀.
-    drag: Vec<(f64, Vec3)>,
+    /// Air drag coefficient, normal and the wind along it per particle, from v₀.
+    drag: Vec<(f64, Vec3, f64)>,
     /// Fold rate of each hinge at the start of the substep (for hysteresis), rad/s.
     hinge_rate: Vec<f64>,
     /// Edge-contact force and Hessian gathered per particle for the colour at hand.
@@ -138,7 +138,7 @@ impl VertexBlockDescent {
             inertia_target: vec![Vec3::zeros(); n],
             previous: vec![Vec3::zeros(); n],
             area_normal: vec![Vec3::zeros(); n],
-            drag: vec![(0.0, Vec3::zeros()); n],
+            drag: vec![(0.0, Vec3::zeros(), 0.0); n],
             hinge_rate: vec![0.0; model.hinges.v.len()],
             extra_force: vec![Vec3::zeros(); n],
             extra_hessian: vec![Block::zeros(); n],
@@ -197,9 +197,9 @@ impl VertexBlockDescent {
             f += fs[k] - g[k] * (moved * ks * beta_h);
             hess += g[k] * g[k].transpose() * (ks * (1.0 + beta_h));
         }
-        let (c, n) = self.drag[i];
+        let (c, n, wind) = self.drag[i];
         if c > 0.0 {
-            f -= n * (c / h * n.dot(&(x[i] - x0[i])));
+            f -= n * (c * (n.dot(&(x[i] - x0[i])) / h - wind));
             hess += n * n.transpose() * (c / h);
         }
         let j = self.contact_of[i];

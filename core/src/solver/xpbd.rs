@@ -114,9 +114,9 @@ impl Solver for Xpbd {
             }
             v[i] += env.gravity * h;
             if env.air.acts() {
-                let (c, nrm) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
-                // Implicit in the normal speed: never reverses it.
-                let vn = v[i].dot(&nrm);
+                let (c, nrm, wind) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
+                // Implicit in the normal speed relative to the wind: never overshoots it.
+                let vn = v[i].dot(&nrm) - wind;
                 v[i] -= nrm
                     * (vn * (h * c / model.lumped_mass[i]) / (1.0 + h * c / model.lumped_mass[i]));
             }
