@@ -34,6 +34,15 @@ pub fn as_f32(x: &[Vec3]) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// Positions as the scene's files store them: in the file's vertex order, f32, scaled and turned
+/// to the output's up axis.
+fn as_written(loaded: &LoadedScene, x: &[Vec3], file_to_sim: &[u32]) -> Vec<[f32; 3]> {
+    in_file_order(x, file_to_sim)
+        .into_iter()
+        .map(|p| loaded.scene.output.place(p))
+        .collect()
+}
+
 /// Writes frame `frame` of cloth `c` as an OBJ: under `NAME_obj/` as the input OBJ had it
 /// (texture coordinates, groups, materials, normals recomputed) and/or under `NAME_obj_plain/`
 /// with positions and faces only.
@@ -107,10 +116,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     let mut usd = Vec::new();
     for c in &loaded.cloths {
         let output = &loaded.scene.output;
-        let rest: Vec<[f32; 3]> = in_file_order(&c.model.rest_positions, &c.imported.file_to_sim)
-            .into_iter()
-            .map(|p| output.place(p))
-            .collect();
+        let rest = as_written(loaded, &c.model.rest_positions, &c.imported.file_to_sim);
         let path = out.join(format!("{}_rest.obj", c.name));
         obj::write(
             &path,
@@ -192,10 +198,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             break;
         }
         for (k, (c, lc)) in world.cloths.iter().zip(&loaded.cloths).enumerate() {
-            let x: Vec<[f32; 3]> = in_file_order(&c.state.positions, &lc.imported.file_to_sim)
-                .into_iter()
-                .map(|p| loaded.scene.output.place(p))
-                .collect();
+            let x = as_written(loaded, &c.state.positions, &lc.imported.file_to_sim);
             if want_pc2 {
                 pc2[k].write_frame(&x)?;
             }

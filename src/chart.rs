@@ -202,24 +202,57 @@ pub fn write(points: &[ChartPoint], dir: &Path, name: &str) -> Result<Vec<PathBu
         points.first().map(|p| p.scene.as_str()).unwrap_or(name),
         points.first().map(|p| p.subdivisions).unwrap_or(0)
     );
-    let fonts = fonts_available();
-    {
-        let tmp = weft_exporters::temporary_path(&files[2]);
-        let root = SVGBackend::new(&tmp, (900, 600)).into_drawing_area();
-        draw(&root, points, &title, fonts)?;
-        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-        drop(root);
-        std::fs::rename(&tmp, &files[2])?;
-    }
-    {
-        let tmp = weft_exporters::temporary_path(&files[3]).with_extension("tmp.png");
-        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
-        draw(&root, points, &title, fonts)?;
-        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-        drop(root);
-        std::fs::rename(&tmp, &files[3])?;
-    }
+    let plot = ChartPlot {
+        points,
+        title: &title,
+        fonts: fonts_available(),
+    };
+    save_plot(&plot, (900, 600), &files[2], &files[3])?;
     Ok(files.to_vec())
+}
+
+/// A picture drawn the same way on any plotters backend.
+pub(crate) trait Plot {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Draws `plot` as an SVG and a PNG of `size` pixels, each under a temporary name renamed into
+/// place when complete.
+pub(crate) fn save_plot(plot: &impl Plot, size: (u32, u32), svg: &Path, png: &Path) -> Result<()> {
+    let present = |e: String| anyhow::anyhow!("{e}");
+    let tmp = weft_exporters::temporary_path(svg);
+    {
+        let root = SVGBackend::new(&tmp, size).into_drawing_area();
+        plot.draw(&root)?;
+        root.present().map_err(|e| present(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, svg).with_context(|| format!("cannot write {}", svg.display()))?;
+    // The PNG encoder picks the format by extension, so the temporary name ends in .png too.
+    let tmp = weft_exporters::temporary_path(png).with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        plot.draw(&root)?;
+        root.present().map_err(|e| present(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, png).with_context(|| format!("cannot write {}", png.display()))?;
+    Ok(())
+}
+
+struct ChartPlot<'a> {
+    points: &'a [ChartPoint],
+    title: &'a str,
+    fonts: bool,
+}
+
+impl Plot for ChartPlot<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self.points, self.title, self.fonts)
+    }
 }
 
 /// Registers a system sans-serif font for the chart's text; without one the chart is drawn

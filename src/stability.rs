@@ -161,22 +161,26 @@ pub fn write(cells: &[Cell], dir: &Path) -> Result<Vec<PathBuf>> {
     weft_exporters::write_atomically(&files[0], |w| w.write_all(csv.to_lowercase().as_bytes()))?;
     let json = serde_json::to_string_pretty(cells)?;
     weft_exporters::write_atomically(&files[1], |w| w.write_all(json.as_bytes()))?;
-    let fonts = crate::chart::fonts_available();
-    let tmp = weft_exporters::temporary_path(&files[2]);
-    {
-        let root = SVGBackend::new(&tmp, (1000, 700)).into_drawing_area();
-        draw(&root, cells, fonts)?;
-        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-    }
-    std::fs::rename(&tmp, &files[2])?;
-    let tmp = weft_exporters::temporary_path(&files[3]).with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (1000, 700)).into_drawing_area();
-        draw(&root, cells, fonts)?;
-        root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-    }
-    std::fs::rename(&tmp, &files[3])?;
+    let plot = MapPlot {
+        cells,
+        fonts: crate::chart::fonts_available(),
+    };
+    crate::chart::save_plot(&plot, (1000, 700), &files[2], &files[3])?;
     Ok(files)
+}
+
+struct MapPlot<'a> {
+    cells: &'a [Cell],
+    fonts: bool,
+}
+
+impl crate::chart::Plot for MapPlot<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self.cells, self.fonts)
+    }
 }
 
 fn draw<DB: DrawingBackend>(
