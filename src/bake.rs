@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use weft_core::{Vec3, World};
+use weft_exporters::mcc::MayaCacheWriter;
 use weft_exporters::mdd::MddWriter;
 use weft_exporters::pc2::Pc2Writer;
 use weft_exporters::usd::UsdWriter;
@@ -40,6 +41,48 @@ fn as_written(loaded: &LoadedScene, x: &[Vec3], file_to_sim: &[u32]) -> Vec<[f32
     in_file_order(x, file_to_sim)
         .into_iter()
         .map(|p| loaded.scene.output.place(p))
+        .collect()
+}
+
+/// Positions for the glTF cache: placed like every other file's for a new GLB; for a cloth
+/// read from a glTF, in that file's own space (the up axis and scale go on a root node).
+fn gltf_positions(
+    loaded: &LoadedScene,
+    c: &crate::scene::LoadedCloth,
+    x: &[Vec3],
+) -> Vec<[f32; 3]> {
+    match c.imported.gltf_layout {
+        Some(_) => in_file_order(x, &c.imported.file_to_sim),
+        None => as_written(loaded, x, &c.imported.file_to_sim),
+    }
+}
+
+/// One texture coordinate per vertex (glTF's v-down convention), if every corner of a vertex
+/// uses the same one: a glTF vertex has one, and splitting vertices would change the cache's
+/// vertex order.
+fn vertex_texcoords(
+    layout: &weft_importers::ObjLayout,
+    vertices: usize,
+    faces: &[Vec<u32>],
+) -> Option<Vec<[f32; 2]>> {
+    let mut of: Vec<Option<u32>> = vec![None; vertices];
+    for (face, corners) in faces.iter().zip(&layout.face_texcoords) {
+        for (&v, t) in face.iter().zip(corners) {
+            let t = (*t)?;
+            match of[v as usize] {
+                None => of[v as usize] = Some(t),
+                Some(u) if layout.texcoords[u as usize] != layout.texcoords[t as usize] => {
+                    return None
+                }
+                _ => {}
+            }
+        }
+    }
+    of.into_iter()
+        .map(|t| {
+            let uv = layout.texcoords[t? as usize];
+            Some([uv[0] as f32, 1.0 - uv[1] as f32])
+        })
         .collect()
 }
 
@@ -90,19 +133,26 @@ fn write_obj_frames(
 pub struct BakeReport {
     pub frames: usize,
     pub files: Vec<PathBuf>,
+    /// Wall time stepping the simulation, s.
+    pub simulation_s: f64,
+    /// Wall time converting and writing the caches (rest mesh included), s.
+    pub writing_s: f64,
 }
 
 /// Simulates the scene and writes, per cloth, the rest mesh (`NAME_rest.obj`), and the caches the
 /// scene's output asks for (`NAME.pc2`, `NAME.mdd`, `NAME.usda`: frame 0 = rest, then one
 /// sample per frame; an OBJ per frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
 pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeReport> {
+    let started = std::time::Instant::now();
+    let mut simulation = std::time::Duration::ZERO;
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     let formats = &loaded.scene.output.formats;
     let want = |name: &str| formats.iter().any(|f| f == name);
-    let (want_pc2, want_mdd, want_obj, want_usd, want_gltf, want_plain) = (
+    let (want_pc2, want_mdd, want_mcc, want_obj, want_usd, want_gltf, want_plain) = (
         want("pc2"),
         want("mdd"),
+        want("mcc"),
         want("obj"),
         want("usd"),
         want("gltf"),
@@ -113,6 +163,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     let mut files = Vec::new();
     let mut pc2 = Vec::new();
     let mut mdd = Vec::new();
+    let mut mcc = Vec::new();
     let mut usd = Vec::new();
     for c in &loaded.cloths {
         let output = &loaded.scene.output;
@@ -139,6 +190,21 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             mdd.push(w);
             files.push(path);
         }
+        if want_mcc {
+            let path = out.join(format!("{}.xml", c.name));
+            let mut w = MayaCacheWriter::create(
+                &path,
+                &c.name,
+                rest.len(),
+                loaded.scene.fps,
+                0,
+                loaded.scene.frames + 1,
+            )?;
+            w.write_frame(&rest)?;
+            files.push(path);
+            files.push(w.data_path().to_path_buf());
+            mcc.push(w);
+        }
         if want_usd {
             let path = out.join(format!("{}.usda", c.name));
             let mut w = UsdWriter::create(
@@ -160,7 +226,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             files.push(path);
         }
         if want_gltf {
-            gltf_frames.push(vec![rest.clone()]);
+            gltf_frames.push(vec![gltf_positions(loaded, c, &c.model.rest_positions)]);
             files.push(out.join(format!("{}.glb", c.name)));
         }
         for (wanted, dir) in [(want_obj, "obj"), (want_plain, "obj_plain")] {
@@ -192,7 +258,10 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     let dt = 1.0 / loaded.scene.fps;
     let mut result = Ok(());
     for frame in 1..=frames {
-        if let Err(e) = world.step_frame(dt) {
+        let step = std::time::Instant::now();
+        let stepped = world.step_frame(dt);
+        simulation += step.elapsed();
+        if let Err(e) = stepped {
             result = Err(anyhow::Error::new(e)
                 .context(format!("frames 0–{} were written and are valid", frame - 1)));
             break;
@@ -205,11 +274,14 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             if want_mdd {
                 mdd[k].write_frame((frame as f64 * dt) as f32, &x)?;
             }
+            if want_mcc {
+                mcc[k].write_frame(&x)?;
+            }
             if want_usd {
                 usd[k].write_frame(frame, &x)?;
             }
             if want_gltf {
-                gltf_frames[k].push(x.clone());
+                gltf_frames[k].push(gltf_positions(loaded, lc, &c.state.positions));
             }
             write_obj_frames(out, lc, &x, frame, want_obj, want_plain)?;
         }
@@ -222,18 +294,45 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     for w in mdd {
         w.finish()?;
     }
+    for w in mcc {
+        w.finish()?;
+    }
     for w in usd {
         w.finish()?;
     }
     for (frames, c) in gltf_frames.iter().zip(&loaded.cloths) {
         let times: Vec<f32> = (0..frames.len()).map(|k| (k as f64 * dt) as f32).collect();
-        weft_exporters::gltf::write(
-            &out.join(format!("{}.glb", c.name)),
-            &c.name,
-            &c.imported.file_faces,
-            &times,
-            frames,
-        )?;
+        let path = out.join(format!("{}.glb", c.name));
+        let imported = &c.imported;
+        match &imported.gltf_layout {
+            Some(layout) => weft_exporters::gltf::write_into(
+                &path,
+                layout,
+                &imported.file_to_sim,
+                &imported.file_faces,
+                &times,
+                frames,
+                loaded.scene.output.matrix(),
+            )?,
+            None => {
+                let uvs = imported.obj_layout.as_ref().and_then(|l| {
+                    vertex_texcoords(l, imported.file_to_sim.len(), &imported.file_faces)
+                });
+                let mesh = weft_exporters::gltf::NewMesh {
+                    name: &c.name,
+                    faces: &imported.file_faces,
+                    weld: Some(&imported.file_to_sim),
+                    uvs: uvs.as_deref(),
+                };
+                weft_exporters::gltf::write(&path, &mesh, &times, frames)?
+            }
+        }
     }
-    result.map(|_| BakeReport { frames, files })
+    let simulation_s = simulation.as_secs_f64();
+    result.map(|_| BakeReport {
+        frames,
+        files,
+        simulation_s,
+        writing_s: started.elapsed().as_secs_f64() - simulation_s,
+    })
 }

@@ -128,3 +128,77 @@ pub fn tablecloth_with_positions(
     };
     Ok((result, positions))
 }
+
+/// One cache format written by `weft bench export`.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExportResult {
+    pub format: String,
+    pub subdivisions: usize,
+    pub vertices: usize,
+    pub frames: usize,
+    pub bytes: u64,
+    pub seconds: f64,
+    pub mb_per_s: f64,
+    pub bytes_per_frame: f64,
+}
+
+fn size_on_disk(path: &std::path::Path) -> u64 {
+    if path.is_dir() {
+        std::fs::read_dir(path)
+            .map(|d| d.flatten().map(|e| size_on_disk(&e.path())).sum())
+            .unwrap_or(0)
+    } else {
+        std::fs::metadata(path).map_or(0, |m| m.len())
+    }
+}
+
+/// Writes `frames` frames of the tablecloth grid at `n` subdivisions (a travelling wave, no
+/// simulation: this times the writers alone) in every cache format under `dir`, and reports
+/// size and speed (MB = 10⁶ bytes).
+pub fn export(n: usize, frames: usize, dir: &std::path::Path) -> anyhow::Result<Vec<ExportResult>> {
+    let (_, imported) = demo::tablecloth(n)?;
+    let rest = bake::as_f32(&imported.mesh.positions);
+    let fps = 25.0;
+    let cache = crate::caches::Cache {
+        vertices: rest.len(),
+        times: (0..frames).map(|k| (k as f64 / fps) as f32).collect(),
+        frames: (0..frames)
+            .map(|k| {
+                let t = k as f32 / fps as f32;
+                rest.iter()
+                    .map(|p| [p[0], p[1] + 0.1 * (3.0 * p[0] + 2.0 * t).sin(), p[2]])
+                    .collect()
+            })
+            .collect(),
+    };
+    std::fs::create_dir_all(dir)?;
+    let mut out = Vec::new();
+    for (format, name) in [
+        ("pc2", "c.pc2"),
+        ("mdd", "c.mdd"),
+        ("mcc", "c.xml"),
+        ("usd", "c.usda"),
+        ("gltf", "c.glb"),
+        ("obj", "c_obj"),
+    ] {
+        let path = dir.join(name);
+        let t = Instant::now();
+        crate::caches::write(&path, &cache, fps, Some(&imported.file_faces))?;
+        let seconds = t.elapsed().as_secs_f64();
+        let mut bytes = size_on_disk(&path);
+        if format == "mcc" {
+            bytes += size_on_disk(&path.with_extension("mcc"));
+        }
+        out.push(ExportResult {
+            format: format.into(),
+            subdivisions: n,
+            vertices: rest.len(),
+            frames,
+            bytes,
+            seconds,
+            mb_per_s: bytes as f64 / 1e6 / seconds,
+            bytes_per_frame: bytes as f64 / frames as f64,
+        });
+    }
+    Ok(out)
+}

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
+use weft_exporters::mcc;
 use weft_exporters::mdd::{self, MddWriter};
 use weft_exporters::obj;
 use weft_exporters::pc2::{self, Pc2Writer};
@@ -54,6 +55,18 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
                 frames: samples.into_iter().map(|s| s.1).collect(),
             }
         }
+        "xml" => {
+            let c = mcc::read(path)?;
+            Cache {
+                vertices: c.vertices,
+                times: c
+                    .ticks
+                    .iter()
+                    .map(|t| (*t as f64 / mcc::TICKS_PER_SECOND) as f32)
+                    .collect(),
+                frames: c.frames,
+            }
+        }
         "glb" => {
             let (times, frames) = weft_importers::gltf::read_morph_animation(path)?;
             Cache {
@@ -63,7 +76,7 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
             }
         }
         other => bail!(
-            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .usda, .glb)",
+            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .xml (Maya cache), .usda, .glb)",
             path.display()
         ),
     })
@@ -119,11 +132,33 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             }
             w.finish()?;
         }
+        "xml" => {
+            let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
+            let start = cache.times.first().map_or(0.0, |t| *t as f64 * fps).round() as i64;
+            let mut w = mcc::MayaCacheWriter::create(
+                path,
+                name,
+                cache.vertices,
+                fps,
+                start,
+                cache.frames.len(),
+            )?;
+            for f in &cache.frames {
+                w.write_frame(f)?;
+            }
+            w.finish()?;
+        }
         "glb" => {
             let faces =
                 faces.context("a glTF file needs the rest mesh's faces: pass --rest MESH")?;
             let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
-            weft_exporters::gltf::write(path, name, faces, &cache.times, &cache.frames)?;
+            let mesh = weft_exporters::gltf::NewMesh {
+                name,
+                faces,
+                weld: None,
+                uvs: None,
+            };
+            weft_exporters::gltf::write(path, &mesh, &cache.times, &cache.frames)?;
         }
         "" => {
             let faces =
@@ -141,7 +176,7 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             }
         }
         other => bail!(
-            "{}: cannot write `.{other}` (known: .pc2, .mdd, .usda, .glb, or a folder for an OBJ sequence)",
+            "{}: cannot write `.{other}` (known: .pc2, .mdd, .xml (Maya cache), .usda, .glb, or a folder for an OBJ sequence)",
             path.display()
         ),
     }
@@ -164,7 +199,7 @@ pub fn bounds(frames: &[Vec<[f32; 3]>]) -> ([f32; 3], [f32; 3]) {
 pub fn describe(path: &Path, fps: f64) -> Result<String> {
     match extension(path).as_str() {
         "glb" if read(path, fps).is_ok_and(|c| c.frames.len() > 1) => describe_cache(path, fps),
-        "pc2" | "mdd" | "usda" => describe_cache(path, fps),
+        "pc2" | "mdd" | "usda" | "xml" => describe_cache(path, fps),
         _ => describe_mesh(path),
     }
 }
@@ -180,7 +215,10 @@ fn describe_cache(path: &Path, fps: f64) -> Result<String> {
     Ok(format!(
         "{}: {} cache, {} vertices, {} frames, {:.4} s to {:.4} s ({rate}), bounds {:?} to {:?}",
         path.display(),
-        extension(path).to_uppercase(),
+        match extension(path).as_str() {
+            "xml" => "Maya (MCC/MCX)".to_string(),
+            e => e.to_uppercase(),
+        },
         c.vertices,
         c.frames.len(),
         c.times.first().copied().unwrap_or(0.0),

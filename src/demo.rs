@@ -33,6 +33,7 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
         file_faces: faces,
         mesh,
         obj_layout: layout,
+        gltf_layout: None,
     };
     let scene = Scene {
         frames: 100,
@@ -44,6 +45,7 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
         cloths: vec![ClothSpec {
             name: "tablecloth".into(),
             mesh: "tablecloth.obj".into(),
+            nodes: Vec::new(),
             preset: "cotton".into(),
             material: MaterialOverrides::default(),
             bending: Default::default(),

@@ -194,7 +194,7 @@ struct BakeArgs {
     /// Frames to simulate (overrides the scene).
     #[arg(long)]
     frames: Option<usize>,
-    /// Comma-separated cache formats (overrides the scene): pc2, mdd, obj, obj-plain, usd, gltf, or all.
+    /// Comma-separated cache formats (overrides the scene): pc2, mdd, mcc (Maya cache: NAME.xml + NAME.mcc), obj, obj-plain, usd, gltf, or all.
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<String>>,
     /// Folders of user presets (TOML) besides the built-in ones and the scene's.
@@ -212,9 +212,16 @@ struct BakeArgs {
 
 #[derive(Args)]
 struct BenchArgs {
-    /// Scene to time: tablecloth.
+    /// What to time: `tablecloth` (the simulation) or `export` (every cache writer, on the
+    /// tablecloth grid with synthetic frames).
     #[arg(default_value = "tablecloth")]
     scene: String,
+    /// Frames written per format (`export` only).
+    #[arg(long, default_value_t = 100)]
+    frames: usize,
+    /// Folder for the files `export` writes (default: a temporary folder, removed after).
+    #[arg(long)]
+    keep: Option<PathBuf>,
     /// Comma-separated subdivisions.
     #[arg(long, value_delimiter = ',', default_value = "20,40,80")]
     subdivisions: Vec<usize>,
@@ -303,10 +310,12 @@ fn bake_command(a: BakeArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let report = bake::bake(&loaded, &a.output, true)?;
     eprintln!(
-        "baked {} frames of {} cloth(s) in {:.2} s into {}",
+        "baked {} frames of {} cloth(s) in {:.2} s (simulation {:.2} s, writing {:.2} s) into {}",
         report.frames,
         loaded.cloths.len(),
         started.elapsed().as_secs_f64(),
+        report.simulation_s,
+        report.writing_s,
         a.output.display()
     );
     Ok(())
@@ -340,9 +349,52 @@ fn write_scene(name: &str, subdivisions: usize, dir: &PathBuf) -> Result<()> {
     Ok(())
 }
 
+fn bench_export(a: &BenchArgs) -> Result<()> {
+    let temporary = tempfile::tempdir().context("cannot make a temporary folder")?;
+    let dir = a
+        .keep
+        .clone()
+        .unwrap_or_else(|| temporary.path().to_path_buf());
+    if !a.json {
+        println!(
+            "{:>4} {:>7} {:>6} {:>6} {:>12} {:>12} {:>8} {:>8}",
+            "N", "verts", "frames", "format", "bytes", "bytes/frame", "s", "MB/s"
+        );
+    }
+    for &n in &a.subdivisions {
+        for r in bench::export(n, a.frames, &dir.join(format!("n{n}")))? {
+            if a.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{:>4} {:>7} {:>6} {:>6} {:>12} {:>12.0} {:>8.3} {:>8.1}",
+                    r.subdivisions,
+                    r.vertices,
+                    r.frames,
+                    r.format,
+                    r.bytes,
+                    r.bytes_per_frame,
+                    r.seconds,
+                    r.mb_per_s
+                );
+            }
+        }
+        if a.keep.is_none() {
+            std::fs::remove_dir_all(dir.join(format!("n{n}"))).ok();
+        }
+    }
+    Ok(())
+}
+
 fn bench_command(a: BenchArgs) -> Result<()> {
+    if a.scene == "export" {
+        return bench_export(&a);
+    }
     if a.scene != "tablecloth" {
-        bail!("unknown benchmark scene `{}` (known: tablecloth)", a.scene);
+        bail!(
+            "unknown benchmark `{}` (known: tablecloth, export)",
+            a.scene
+        );
     }
     let mut failed = false;
     if !a.json {

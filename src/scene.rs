@@ -50,7 +50,7 @@ impl Scene {
 }
 
 /// The cache formats a bake can write.
-pub const FORMATS: &[&str] = &["pc2", "mdd", "obj", "usd", "gltf", "obj-plain"];
+pub const FORMATS: &[&str] = &["pc2", "mdd", "mcc", "obj", "usd", "gltf", "obj-plain"];
 
 mod defaults {
     pub fn up() -> String {
@@ -76,9 +76,10 @@ mod defaults {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
-    /// Cache formats besides the rest mesh: "pc2", "mdd", "obj" (an OBJ per frame, textured as the input OBJ), "obj-plain"
-    /// (positions and faces only), "usd" (`.usda`),
-    /// "gltf" (`.glb` with morph targets).
+    /// Cache formats besides the rest mesh: "pc2", "mdd", "mcc" (Maya geometry cache, `.xml`
+    /// with `.mcc`), "obj" (an OBJ per frame, textured as the input OBJ), "obj-plain" (positions
+    /// and faces only), "usd" (`.usda`), "gltf" (`.glb` with morph targets; the input glTF
+    /// itself, animated, when the cloth came from one).
     #[serde(default = "defaults::formats")]
     pub formats: Vec<String>,
     /// The up axis of the files written: "y" (weft's own, glTF's, Maya's) or "z" (Blender's,
@@ -110,14 +111,34 @@ impl Output {
             [p[0] * s, p[1] * s, p[2] * s]
         }
     }
+
+    /// [`place`](Self::place) as a column-major 4×4 matrix, or `None` where it changes nothing.
+    pub fn matrix(&self) -> Option<[f64; 16]> {
+        let s = self.scale;
+        if self.up == "z" {
+            Some([
+                s, 0.0, 0.0, 0.0, 0.0, 0.0, s, 0.0, 0.0, -s, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+            ])
+        } else if s != 1.0 {
+            Some([
+                s, 0.0, 0.0, 0.0, 0.0, s, 0.0, 0.0, 0.0, 0.0, s, 0.0, 0.0, 0.0, 0.0, 1.0,
+            ])
+        } else {
+            None
+        }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ClothSpec {
     pub name: String,
-    /// Mesh file (OBJ), relative to the scene file.
+    /// Mesh file (OBJ, glTF or GLB), relative to the scene file.
     pub mesh: PathBuf,
+    /// For a glTF: the mesh nodes (node or mesh names) that are this cloth; all if empty. The
+    /// rest of the file (table, character, cameras) is written back untouched around it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub nodes: Vec<String>,
     #[serde(default = "default_preset")]
     pub preset: String,
     /// Per-parameter overrides of the preset.
@@ -313,7 +334,7 @@ impl Scene {
         let base = path.parent().unwrap_or(Path::new("."));
         let mut meshes = Vec::new();
         for c in &scene.cloths {
-            meshes.push(weft_importers::load(&base.join(&c.mesh))?);
+            meshes.push(weft_importers::load_nodes(&base.join(&c.mesh), &c.nodes)?);
         }
         for dir in &mut scene.presets {
             *dir = base.join(&*dir);

@@ -17,6 +17,8 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
     assert_eq!(pc2, mdd, "PC2 and MDD hold the same frames and times");
     let usd = caches::read(&out.join("tablecloth.usda"), 25.0).unwrap();
     assert_eq!(pc2, usd, "the USD stage holds the same frames and times");
+    let mcc = caches::read(&out.join("tablecloth.xml"), 25.0).unwrap();
+    assert_eq!(pc2, mcc, "the Maya cache holds the same frames and times");
     // glTF stores displacements from rest: equal to float32 rounding of rest + (x − rest).
     let glb = caches::read(&out.join("tablecloth.glb"), 25.0).unwrap();
     assert_eq!(
@@ -49,6 +51,8 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
         ("tablecloth.pc2", "c.usda"),
         ("c.usda", "d.mdd"),
         ("tablecloth.pc2", "e.glb"),
+        ("tablecloth.pc2", "f.xml"),
+        ("f.xml", "g.mdd"),
     ] {
         let c = caches::read(&out.join(from), 25.0).unwrap();
         caches::write(&out.join(to), &c, 25.0, Some(&rest.file_faces)).unwrap();
@@ -83,7 +87,7 @@ fn up_axis_and_scale_apply_to_every_format() {
     let dir = tempfile::tempdir().unwrap();
     let mut loaded = demo::load("tablecloth", 4).unwrap();
     loaded.scene.frames = 1;
-    loaded.scene.output.formats = vec!["pc2".into(), "mdd".into(), "usd".into()];
+    loaded.scene.output.formats = vec!["pc2".into(), "mdd".into(), "mcc".into(), "usd".into()];
     loaded.scene.output.up = "z".into();
     loaded.scene.output.scale = 100.0;
     let out = dir.path().join("out");
@@ -102,6 +106,10 @@ fn up_axis_and_scale_apply_to_every_format() {
     );
     assert_eq!(
         caches::read(&out.join("tablecloth.usda"), 25.0).unwrap(),
+        pc2
+    );
+    assert_eq!(
+        caches::read(&out.join("tablecloth.xml"), 25.0).unwrap(),
         pc2
     );
     let rest_obj = weft_importers::load(&out.join("tablecloth_rest.obj")).unwrap();
@@ -154,4 +162,74 @@ fn obj_frames_keep_the_inputs_texture_groups_and_materials() {
     let plain =
         std::fs::read_to_string(out.join("sheet_obj_plain").join("sheet_0002.obj")).unwrap();
     assert!(!plain.contains("vt ") && !plain.contains("usemtl") && plain.contains("f 1 4 3"));
+}
+
+/// A cloth read from the user's glTF is written back into that file: the table, the camera,
+/// materials and textures (external and embedded) stay, the cloth node's mesh gains one morph
+/// target (position and normal) per frame, and the GLB plays back the simulated positions; with
+/// `--up z --scale 100` the whole scene turns and scales under one new root.
+#[test]
+fn a_gltf_cloth_is_written_back_into_its_own_file() {
+    let scene =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/gltf-table/scene.toml");
+    for (up, scale) in [("y", 1.0), ("z", 100.0)] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut loaded = weft::scene::Scene::load(&scene).unwrap();
+        loaded.scene.frames = 5;
+        loaded.scene.output.formats = vec!["gltf".into(), "pc2".into()];
+        loaded.scene.output.up = up.into();
+        loaded.scene.output.scale = scale;
+        bake::bake(&loaded, dir.path(), false).unwrap();
+        let glb = dir.path().join("cloth.glb");
+        let pc2 = caches::read(&dir.path().join("cloth.pc2"), 25.0).unwrap();
+        let played = caches::read(&glb, 25.0).unwrap();
+        assert_eq!(
+            (played.vertices, played.times.clone()),
+            (169, pc2.times.clone())
+        );
+        for (a, b) in played
+            .frames
+            .iter()
+            .flatten()
+            .zip(pc2.frames.iter().flatten())
+        {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() < 2e-6 * scale as f32, "{a:?} vs {b:?}");
+            }
+        }
+        // The cloth moved (it fell onto the table) and the GLB shows it moving.
+        let h = if up == "y" { 1 } else { 2 };
+        assert!(played.frames[5][0][h] < played.frames[0][0][h] - 0.01 * scale as f32);
+        let raw = weft_importers::gltf::read_raw(&glb).unwrap().json;
+        let names: Vec<&str> = raw["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|n| n["name"].as_str())
+            .collect();
+        assert!(
+            names.starts_with(&["Table", "Cloth", "Camera"]),
+            "{names:?}"
+        );
+        assert_eq!(raw["materials"].as_array().unwrap().len(), 2);
+        assert_eq!(raw["cameras"].as_array().unwrap().len(), 1);
+        for image in raw["images"].as_array().unwrap() {
+            assert!(
+                image["bufferView"].is_u64()
+                    && image["mimeType"] == "image/png"
+                    && image.get("uri").is_none()
+            );
+        }
+        let cloth = &raw["meshes"][0]["primitives"][0];
+        assert_eq!(cloth["targets"].as_array().unwrap().len(), 5);
+        assert!(
+            cloth["targets"][0]["NORMAL"].is_u64() && cloth["attributes"]["TEXCOORD_0"].is_u64()
+        );
+        assert!(
+            raw["meshes"][1]["primitives"][0].get("targets").is_none(),
+            "the table is untouched"
+        );
+        let root = raw["scenes"][0]["nodes"].as_array().unwrap();
+        assert_eq!(root.len(), if up == "y" { 3 } else { 1 });
+    }
 }

@@ -3,12 +3,19 @@
 //! target weights (frame k's target at weight 1 at time t_k, linear between frames, so a viewer
 //! plays the cache back exactly at the frames and interpolated between them). The weights are a
 //! sparse accessor (8 bytes a frame; dense they would grow as frames²: 4 MB for 1000 frames), so
-//! the size is that of the positions: frames × vertices × 12 bytes.
+//! the size is that of the positions and normals: frames × vertices × 24 bytes.
+//!
+//! Two ways out: [`write`] makes a new GLB holding the cloth alone (input was OBJ), and
+//! [`write_into`] writes the user's own glTF back as a GLB with everything it had (nodes,
+//! materials, textures, other meshes, animations) and the cloth's primitives animated.
 
 use std::path::Path;
 
-use serde_json::json;
+use base64::Engine;
+use serde_json::{json, Value};
+use weft_importers::GltfLayout;
 
+use crate::obj::welded_vertex_normals;
 use crate::{write_atomically, ExportError};
 
 /// The largest file GLB can describe (its lengths are 32-bit).
@@ -31,12 +38,158 @@ fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     (lo, hi)
 }
 
-/// Writes `name` as a GLB: `frames[0]` is the rest pose, `times[k]` the time of frame k (s),
-/// `faces` polygons of vertex indices (fanned into triangles).
+/// The cloth of a new GLB: its name, polygons of file vertex indices (fanned into triangles),
+/// the particle each file vertex follows (copies along a seam share a normal) and, if every
+/// vertex has one, texture coordinates (glTF's convention: v down).
+pub struct NewMesh<'a> {
+    pub name: &'a str,
+    pub faces: &'a [Vec<u32>],
+    pub weld: Option<&'a [u32]>,
+    pub uvs: Option<&'a [[f32; 2]]>,
+}
+
+fn refuse_non_finite(path: &Path, frames: &[Vec<[f32; 3]>]) -> Result<(), ExportError> {
+    match frames
+        .iter()
+        .flatten()
+        .position(|p| p.iter().any(|c| !c.is_finite()))
+    {
+        Some(bad) => Err(ExportError::format(
+            path,
+            format!("refusing to write a non-finite position (value {bad})"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Accessors and views being added to a binary chunk.
+struct Bin {
+    bytes: Vec<u8>,
+    views: Vec<Value>,
+    accessors: Vec<Value>,
+}
+
+impl Bin {
+    fn align(&mut self) {
+        while self.bytes.len() % 4 != 0 {
+            self.bytes.push(0);
+        }
+    }
+    fn view(&mut self, start: usize, target: Option<u32>) -> usize {
+        let mut v =
+            json!({"buffer": 0, "byteOffset": start, "byteLength": self.bytes.len() - start});
+        if let Some(t) = target {
+            v["target"] = json!(t);
+        }
+        self.views.push(v);
+        self.views.len() - 1
+    }
+    /// A VEC3 float accessor (with the bounds POSITION needs); returns its index.
+    fn vec3(&mut self, values: &[[f32; 3]]) -> usize {
+        self.align();
+        let start = self.bytes.len();
+        push_f32s(&mut self.bytes, values.iter().flatten().copied());
+        let v = self.view(start, Some(34962));
+        let (lo, hi) = bounds(values);
+        self.accessors.push(json!({"bufferView": v, "componentType": 5126, "count": values.len(), "type": "VEC3", "min": lo, "max": hi}));
+        self.accessors.len() - 1
+    }
+    fn floats(&mut self, values: &[f32], kind: &str, target: Option<u32>, bounds: bool) -> usize {
+        self.align();
+        let start = self.bytes.len();
+        push_f32s(&mut self.bytes, values.iter().copied());
+        let v = self.view(start, target);
+        let width = if kind == "VEC2" { 2 } else { 1 };
+        let mut a = json!({"bufferView": v, "componentType": 5126, "count": values.len() / width, "type": kind});
+        if bounds && !values.is_empty() {
+            let lo = values.iter().copied().fold(f32::INFINITY, f32::min);
+            let hi = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            a["min"] = json!([lo]);
+            a["max"] = json!([hi]);
+        }
+        self.accessors.push(a);
+        self.accessors.len() - 1
+    }
+    /// Keyframe weights, one-hot: at keyframe k ≥ 1 target `first + k − 1` has weight 1, all
+    /// others (of `targets`) 0. Stored sparse: zeros plus one 1.0 per later keyframe.
+    fn one_hot_weights(&mut self, keys: usize, targets: usize, first: usize) -> usize {
+        self.align();
+        let start = self.bytes.len();
+        for k in 1..keys {
+            let at = (k * targets + first + k - 1) as u32;
+            self.bytes.extend_from_slice(&at.to_le_bytes());
+        }
+        let indices = self.view(start, None);
+        let start = self.bytes.len();
+        push_f32s(&mut self.bytes, (1..keys).map(|_| 1.0));
+        let values = self.view(start, None);
+        self.accessors.push(json!({
+            "componentType": 5126,
+            "count": keys * targets,
+            "type": "SCALAR",
+            "sparse": {
+                "count": keys - 1,
+                "indices": {"bufferView": indices, "componentType": 5125},
+                "values": {"bufferView": values}
+            }
+        }));
+        self.accessors.len() - 1
+    }
+}
+
+fn sub(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    a.iter()
+        .zip(b)
+        .map(|(p, r)| [p[0] - r[0], p[1] - r[1], p[2] - r[2]])
+        .collect()
+}
+
+fn write_glb(path: &Path, gltf: &Value, mut bin: Vec<u8>) -> Result<(), ExportError> {
+    let mut text =
+        serde_json::to_vec(gltf).map_err(|e| ExportError::format(path, e.to_string()))?;
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + text.len() as u64 + 8 + bin.len() as u64;
+    if total > GLB_LIMIT {
+        return Err(ExportError::format(
+            path,
+            format!("{total} bytes, past GLB's 4 GiB limit: bake fewer frames or use PC2, MDD, MCC or USD"),
+        ));
+    }
+    write_atomically(path, |w| {
+        use std::io::Write;
+        w.write_all(b"glTF")?;
+        w.write_all(&2u32.to_le_bytes())?;
+        w.write_all(&(total as u32).to_le_bytes())?;
+        w.write_all(&(text.len() as u32).to_le_bytes())?;
+        w.write_all(b"JSON")?;
+        w.write_all(&text)?;
+        w.write_all(&(bin.len() as u32).to_le_bytes())?;
+        w.write_all(b"BIN\0")?;
+        w.write_all(&bin)
+    })
+}
+
+fn check_size(path: &Path, vertices: usize, frames: usize) -> Result<(), ExportError> {
+    let size = 24 * vertices as u64 * frames as u64;
+    if size > GLB_LIMIT {
+        return Err(ExportError::format(
+            path,
+            format!("{frames} frames of {vertices} vertices need {size} bytes, past GLB's 4 GiB limit: bake fewer frames or use PC2, MDD, MCC or USD"),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes the cloth as a new GLB: `frames[0]` is the rest pose, `times[k]` the time of frame k
+/// (s). Normals are recomputed per frame and animated with the positions.
 pub fn write(
     path: &Path,
-    name: &str,
-    faces: &[Vec<u32>],
+    mesh: &NewMesh,
     times: &[f32],
     frames: &[Vec<[f32; 3]>],
 ) -> Result<(), ExportError> {
@@ -52,145 +205,341 @@ pub fn write(
             frames.len()
         )));
     }
-    let targets = frames.len() - 1;
-    let size = 12 * vertices as u64 * frames.len() as u64
-        + 12 * frames.len() as u64
-        + 12 * faces.len() as u64 * 3;
-    if size > GLB_LIMIT {
-        return Err(fail(format!(
-            "{} frames of {vertices} vertices need {size} bytes, past GLB's 4 GiB limit: bake fewer frames or use PC2, MDD or USD",
-            frames.len()
-        )));
-    }
-    if let Some(bad) = frames
-        .iter()
-        .flatten()
-        .position(|p| p.iter().any(|c| !c.is_finite()))
-    {
-        return Err(fail(format!(
-            "refusing to write a non-finite position (value {bad})"
-        )));
-    }
-    let mut bin: Vec<u8> = Vec::with_capacity(size as usize);
-    let mut views = Vec::new();
-    let mut accessors = Vec::new();
-    let mut view = |bin: &mut Vec<u8>, start: usize, target: Option<u32>| {
-        let mut v = json!({"buffer": 0, "byteOffset": start, "byteLength": bin.len() - start});
-        if let Some(t) = target {
-            v["target"] = json!(t);
-        }
-        views.push(v);
-        views.len() - 1
+    check_size(path, vertices, frames.len())?;
+    refuse_non_finite(path, frames)?;
+    let mut bin = Bin {
+        bytes: Vec::with_capacity(24 * vertices * frames.len()),
+        views: Vec::new(),
+        accessors: Vec::new(),
     };
-    // Rest positions.
-    let start = bin.len();
-    push_f32s(&mut bin, rest.iter().flatten().copied());
-    let v = view(&mut bin, start, Some(34962));
-    let (lo, hi) = bounds(rest);
-    accessors.push(json!({"bufferView": v, "componentType": 5126, "count": vertices, "type": "VEC3", "min": lo, "max": hi}));
+    let position = bin.vec3(rest);
+    let rest_normals = welded_vertex_normals(rest, mesh.faces, mesh.weld);
+    let normal = bin.vec3(&rest_normals);
+    let mut attributes = json!({"POSITION": position, "NORMAL": normal});
+    if let Some(uv) = mesh.uvs {
+        if uv.len() != vertices {
+            return Err(fail(format!("{} UVs for {vertices} vertices", uv.len())));
+        }
+        let flat: Vec<f32> = uv.iter().flatten().copied().collect();
+        attributes["TEXCOORD_0"] = json!(bin.floats(&flat, "VEC2", Some(34962), false));
+    }
     // Triangles.
-    let start = bin.len();
+    bin.align();
+    let start = bin.bytes.len();
     let mut triangles = 0;
-    for f in faces {
+    for f in mesh.faces {
         for k in 1..f.len().saturating_sub(1) {
             for i in [f[0], f[k], f[k + 1]] {
                 if i as usize >= vertices {
                     return Err(fail(format!("a face uses vertex {i} of {vertices}")));
                 }
-                bin.extend_from_slice(&i.to_le_bytes());
+                bin.bytes.extend_from_slice(&i.to_le_bytes());
             }
             triangles += 1;
         }
     }
-    let v = view(&mut bin, start, Some(34963));
-    accessors.push(
+    let v = bin.view(start, Some(34963));
+    bin.accessors.push(
         json!({"bufferView": v, "componentType": 5125, "count": triangles * 3, "type": "SCALAR"}),
     );
-    // One target per later frame: its displacement from rest.
+    let indices = bin.accessors.len() - 1;
+    // One target per later frame: its displacement (positions and normals) from rest.
     let mut target_list = Vec::new();
     for frame in &frames[1..] {
-        let start = bin.len();
-        let d: Vec<[f32; 3]> = frame
-            .iter()
-            .zip(rest)
-            .map(|(p, r)| [p[0] - r[0], p[1] - r[1], p[2] - r[2]])
-            .collect();
-        push_f32s(&mut bin, d.iter().flatten().copied());
-        let v = view(&mut bin, start, Some(34962));
-        let (lo, hi) = bounds(&d);
-        accessors.push(json!({"bufferView": v, "componentType": 5126, "count": vertices, "type": "VEC3", "min": lo, "max": hi}));
-        target_list.push(json!({"POSITION": accessors.len() - 1}));
+        let p = bin.vec3(&sub(frame, rest));
+        let n = welded_vertex_normals(frame, mesh.faces, mesh.weld);
+        let n = bin.vec3(&sub(&n, &rest_normals));
+        target_list.push(json!({"POSITION": p, "NORMAL": n}));
     }
-    let mut primitive = json!({"attributes": {"POSITION": 0}, "indices": 1, "mode": 4});
-    let mut mesh = json!({"name": name, "primitives": []});
+    let targets = target_list.len();
+    let mut primitive = json!({"attributes": attributes, "indices": indices, "mode": 4});
+    let mut gltf_mesh = json!({"name": mesh.name, "primitives": []});
     let mut animations = json!([]);
     if targets > 0 {
         primitive["targets"] = json!(target_list);
-        mesh["weights"] = json!(vec![0.0; targets]);
-        // Keyframe times and one-hot weights: frame k (k ≥ 1) is target k − 1 at weight 1.
-        let start = bin.len();
-        push_f32s(&mut bin, times.iter().copied());
-        let v = view(&mut bin, start, None);
-        let (t0, t1) = (times[0], times[times.len() - 1]);
-        accessors.push(json!({"bufferView": v, "componentType": 5126, "count": times.len(), "type": "SCALAR", "min": [t0], "max": [t1]}));
-        let input = accessors.len() - 1;
-        // The weights are one-hot: stored sparse (zeros, plus one 1.0 per later frame at index
-        // k·targets + k − 1), which keeps them at 8 bytes a frame instead of 4 × targets.
-        let start = bin.len();
-        for k in 1..frames.len() {
-            bin.extend_from_slice(&((k * targets + k - 1) as u32).to_le_bytes());
-        }
-        let indices = view(&mut bin, start, None);
-        let start = bin.len();
-        push_f32s(&mut bin, (1..frames.len()).map(|_| 1.0));
-        let values = view(&mut bin, start, None);
-        accessors.push(json!({
-            "componentType": 5126,
-            "count": frames.len() * targets,
-            "type": "SCALAR",
-            "sparse": {
-                "count": targets,
-                "indices": {"bufferView": indices, "componentType": 5125},
-                "values": {"bufferView": values}
-            }
-        }));
-        let output = accessors.len() - 1;
+        gltf_mesh["weights"] = json!(vec![0.0; targets]);
+        let input = bin.floats(times, "SCALAR", None, true);
+        let output = bin.one_hot_weights(frames.len(), targets, 0);
         animations = json!([{
-            "name": format!("{name} cache"),
+            "name": format!("{} cache", mesh.name),
             "samplers": [{"input": input, "output": output, "interpolation": "LINEAR"}],
             "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]
         }]);
     }
-    mesh["primitives"] = json!([primitive]);
+    gltf_mesh["primitives"] = json!([primitive]);
     let gltf = json!({
         "asset": {"version": "2.0", "generator": "weft"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
-        "nodes": [{"name": name, "mesh": 0}],
-        "meshes": [mesh],
+        "nodes": [{"name": mesh.name, "mesh": 0}],
+        "meshes": [gltf_mesh],
         "animations": animations,
-        "buffers": [{"byteLength": bin.len()}],
-        "bufferViews": views,
-        "accessors": accessors,
+        "buffers": [{"byteLength": bin.bytes.len()}],
+        "bufferViews": bin.views,
+        "accessors": bin.accessors,
     });
-    let mut text = serde_json::to_vec(&gltf).map_err(|e| fail(e.to_string()))?;
-    while text.len() % 4 != 0 {
-        text.push(b' ');
+    write_glb(path, &gltf, bin.bytes)
+}
+
+/// The MIME type glTF wants for an image file embedded in a GLB.
+fn mime_type(uri: &str) -> Option<&'static str> {
+    let lower = uri.to_ascii_lowercase();
+    [
+        (".png", "image/png"),
+        (".jpg", "image/jpeg"),
+        (".jpeg", "image/jpeg"),
+        (".ktx2", "image/ktx2"),
+        (".webp", "image/webp"),
+    ]
+    .into_iter()
+    .find(|(e, _)| lower.ends_with(e))
+    .map(|(_, m)| m)
+}
+
+/// Writes the user's glTF (`layout.source`) back as one GLB holding everything it had, with the
+/// cloth animated: every buffer and external or embedded image goes into the binary chunk, each
+/// cloth primitive gets one morph target per later frame (position and, where it had normals,
+/// normal displacement, in the primitive's own space) after any targets it had, and a new
+/// animation drives the cloth nodes' weights (replacing weight channels they had). `frames` are
+/// in the importer's file order and space; `frames[0]` is the rest pose. `place`, if given, is
+/// the column-major matrix of the output's up axis and scale, put above the scene's roots.
+pub fn write_into(
+    path: &Path,
+    layout: &GltfLayout,
+    weld: &[u32],
+    faces: &[Vec<u32>],
+    times: &[f32],
+    frames: &[Vec<[f32; 3]>],
+    place: Option<[f64; 16]>,
+) -> Result<(), ExportError> {
+    let fail = |m: String| ExportError::format(path, m);
+    let source = &layout.source;
+    let raw = weft_importers::gltf::read_raw(source).map_err(|e| fail(e.to_string()))?;
+    let rest = frames
+        .first()
+        .ok_or_else(|| fail("a cache with no frames".into()))?;
+    if times.len() != frames.len() {
+        return Err(fail(format!(
+            "{} times for {} frames",
+            times.len(),
+            frames.len()
+        )));
     }
-    while bin.len() % 4 != 0 {
-        bin.push(0);
+    check_size(path, rest.len(), frames.len())?;
+    refuse_non_finite(path, frames)?;
+    let mut gltf = raw.json;
+    for compressed in ["KHR_draco_mesh_compression", "EXT_meshopt_compression"] {
+        if gltf["extensionsRequired"]
+            .as_array()
+            .is_some_and(|r| r.iter().any(|e| e == compressed))
+        {
+            return Err(fail(format!(
+                "{} uses {compressed}; weft cannot write compressed meshes back: export it uncompressed",
+                source.display()
+            )));
+        }
     }
-    let total = 12 + 8 + text.len() + 8 + bin.len();
-    write_atomically(path, |w| {
-        use std::io::Write;
-        w.write_all(b"glTF")?;
-        w.write_all(&2u32.to_le_bytes())?;
-        w.write_all(&(total as u32).to_le_bytes())?;
-        w.write_all(&(text.len() as u32).to_le_bytes())?;
-        w.write_all(b"JSON")?;
-        w.write_all(&text)?;
-        w.write_all(&(bin.len() as u32).to_le_bytes())?;
-        w.write_all(b"BIN\0")?;
-        w.write_all(&bin)
-    })
+    // All buffers, then the images kept beside the file or as data URIs, into one binary chunk.
+    let mut bin = Bin {
+        bytes: Vec::new(),
+        views: Vec::new(),
+        accessors: Vec::new(),
+    };
+    let mut offsets = Vec::new();
+    for b in &raw.buffers {
+        while bin.bytes.len() % 16 != 0 {
+            bin.bytes.push(0);
+        }
+        offsets.push(bin.bytes.len());
+        bin.bytes.extend_from_slice(b);
+    }
+    let mut views: Vec<Value> = gltf["bufferViews"].as_array().cloned().unwrap_or_default();
+    for v in &mut views {
+        let b = v["buffer"].as_u64().unwrap_or(0) as usize;
+        let offset = v["byteOffset"].as_u64().unwrap_or(0) as usize + offsets[b];
+        v["buffer"] = json!(0);
+        v["byteOffset"] = json!(offset);
+    }
+    bin.views = views;
+    bin.accessors = gltf["accessors"].as_array().cloned().unwrap_or_default();
+    if let Some(images) = gltf.get_mut("images").and_then(Value::as_array_mut) {
+        for (i, image) in images.iter_mut().enumerate() {
+            let Some(uri) = image["uri"].as_str().map(str::to_string) else {
+                continue;
+            };
+            let (bytes, mime) = if let Some(rest) = uri.strip_prefix("data:") {
+                let (mime, payload) = rest.split_once(";base64,").ok_or_else(|| {
+                    fail(format!("image {i}: only base64 data URIs are supported"))
+                })?;
+                let bytes = base64::engine::general_purpose::STANDARD
+                    .decode(payload)
+                    .map_err(|e| fail(format!("image {i}: bad base64 data: {e}")))?;
+                (bytes, mime.to_string())
+            } else {
+                let file = source.parent().unwrap_or(Path::new(".")).join(&uri);
+                let bytes = std::fs::read(&file)
+                    .map_err(|e| fail(format!("image {i}: {}: {e}", file.display())))?;
+                let mime = image["mimeType"]
+                    .as_str()
+                    .or_else(|| mime_type(&uri))
+                    .ok_or_else(|| fail(format!("image {i}: no MIME type for `{uri}`")))?;
+                (bytes, mime.to_string())
+            };
+            bin.align();
+            let start = bin.bytes.len();
+            bin.bytes.extend_from_slice(&bytes);
+            let view = bin.view(start, None);
+            let object = image.as_object_mut().unwrap();
+            object.remove("uri");
+            object.insert("bufferView".into(), json!(view));
+            object.insert("mimeType".into(), json!(mime));
+        }
+    }
+    // A mesh used by two cloth nodes is copied, so that each node's cloth moves on its own.
+    let mut mesh_of_node: std::collections::BTreeMap<usize, usize> = Default::default();
+    let mut taken = std::collections::BTreeSet::new();
+    for part in &layout.parts {
+        if mesh_of_node.contains_key(&part.node) {
+            continue;
+        }
+        let mesh = if taken.insert(part.mesh) {
+            part.mesh
+        } else {
+            let meshes = gltf["meshes"]
+                .as_array_mut()
+                .ok_or_else(|| fail("no meshes".into()))?;
+            let copy = meshes[part.mesh].clone();
+            meshes.push(copy);
+            let index = meshes.len() - 1;
+            gltf["nodes"][part.node]["mesh"] = json!(index);
+            index
+        };
+        mesh_of_node.insert(part.node, mesh);
+    }
+    // Targets: per cloth primitive and later frame, displacement in the primitive's space.
+    let later = frames.len() - 1;
+    let normals: Vec<Vec<[f32; 3]>> = if layout.parts.iter().any(|p| p.normals.is_some()) {
+        frames
+            .iter()
+            .map(|f| welded_vertex_normals(f, faces, Some(weld)))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    for part in &layout.parts {
+        let world = nalgebra::Matrix4::from_column_slice(&part.world);
+        let linear = world.fixed_view::<3, 3>(0, 0).into_owned();
+        let inverse = linear
+            .try_inverse()
+            .ok_or_else(|| fail(format!("node {}: its transform is singular", part.node)))?;
+        let to_local = |v: [f32; 3], m: &nalgebra::Matrix3<f64>| {
+            let l = m * nalgebra::Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+            [l.x as f32, l.y as f32, l.z as f32]
+        };
+        let range = part.first as usize..(part.first + part.count) as usize;
+        let transpose = linear.transpose();
+        let local_normal = |n: [f32; 3]| {
+            let l = to_local(n, &transpose);
+            let len = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt().max(1e-30);
+            [l[0] / len, l[1] / len, l[2] / len]
+        };
+        let mut added = Vec::with_capacity(later);
+        for k in 1..frames.len() {
+            let d: Vec<[f32; 3]> = sub(&frames[k][range.clone()], &rest[range.clone()])
+                .into_iter()
+                .map(|d| to_local(d, &inverse))
+                .collect();
+            let mut target = json!({"POSITION": bin.vec3(&d)});
+            if part.normals.is_some() && part.targets == 0 {
+                // The authored normal plus how far the recomputed normal turned since rest.
+                let dn: Vec<[f32; 3]> = range
+                    .clone()
+                    .map(|v| {
+                        let (a, b) = (local_normal(normals[k][v]), local_normal(normals[0][v]));
+                        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+                    })
+                    .collect();
+                target["NORMAL"] = json!(bin.vec3(&dn));
+            }
+            added.push(target);
+        }
+        let mesh = mesh_of_node[&part.node];
+        let primitive = &mut gltf["meshes"][mesh]["primitives"][part.primitive];
+        match primitive.get_mut("targets").and_then(Value::as_array_mut) {
+            Some(t) => t.extend(added),
+            None => primitive["targets"] = json!(added),
+        }
+    }
+    // Default weights and the animation.
+    let input = bin.floats(times, "SCALAR", None, true);
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    let mut done = std::collections::BTreeSet::new();
+    for part in &layout.parts {
+        if !done.insert(part.node) {
+            continue;
+        }
+        let mesh = mesh_of_node[&part.node];
+        let m = &mut gltf["meshes"][mesh];
+        let mut weights: Vec<Value> = m["weights"]
+            .as_array()
+            .cloned()
+            .unwrap_or_else(|| vec![json!(0.0); part.targets]);
+        weights.extend((0..later).map(|_| json!(0.0)));
+        let total = weights.len();
+        m["weights"] = json!(weights);
+        let node = &mut gltf["nodes"][part.node];
+        if let Some(w) = node.get_mut("weights").and_then(Value::as_array_mut) {
+            w.extend((0..later).map(|_| json!(0.0)));
+        }
+        if later > 0 {
+            let output = bin.one_hot_weights(frames.len(), total, part.targets);
+            samplers.push(json!({"input": input, "output": output, "interpolation": "LINEAR"}));
+            channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": part.node, "path": "weights"}}));
+        }
+    }
+    if let Some(animations) = gltf.get_mut("animations").and_then(Value::as_array_mut) {
+        for a in animations.iter_mut() {
+            if let Some(c) = a["channels"].as_array_mut() {
+                c.retain(|c| {
+                    !(c["target"]["path"] == "weights"
+                        && c["target"]["node"]
+                            .as_u64()
+                            .is_some_and(|n| done.contains(&(n as usize))))
+                });
+            }
+        }
+        animations.retain(|a| a["channels"].as_array().is_some_and(|c| !c.is_empty()));
+    }
+    if !channels.is_empty() {
+        let animation =
+            json!({"name": "weft cloth cache", "samplers": samplers, "channels": channels});
+        match gltf.get_mut("animations").and_then(Value::as_array_mut) {
+            Some(a) => a.push(animation),
+            None => gltf["animations"] = json!([animation]),
+        }
+    }
+    if gltf["animations"].as_array().is_some_and(|a| a.is_empty()) {
+        gltf.as_object_mut().unwrap().remove("animations");
+    }
+    // The output's up axis and scale, as a root above the scene's own roots.
+    if let Some(m) = place {
+        let scene = gltf["scene"].as_u64().unwrap_or(0) as usize;
+        let roots = gltf["scenes"][scene]["nodes"].clone();
+        let nodes = gltf["nodes"]
+            .as_array_mut()
+            .ok_or_else(|| fail("no nodes".into()))?;
+        nodes.push(json!({"name": "weft up axis and scale", "matrix": m, "children": roots}));
+        gltf["scenes"][scene]["nodes"] = json!([nodes.len() - 1]);
+    }
+    gltf["bufferViews"] = json!(bin.views);
+    gltf["accessors"] = json!(bin.accessors);
+    gltf["buffers"] = json!([{"byteLength": bin.bytes.len()}]);
+    let generator = gltf["asset"]["generator"]
+        .as_str()
+        .map_or("weft".to_string(), |g| {
+            format!("weft (cloth baked into a file from {g})")
+        });
+    gltf["asset"]["generator"] = json!(generator);
+    write_glb(path, &gltf, bin.bytes)
 }

@@ -3,6 +3,7 @@
 //! temporary name and renamed into place when complete.
 
 pub mod gltf;
+pub mod mcc;
 pub mod mdd;
 pub mod obj;
 pub mod pc2;

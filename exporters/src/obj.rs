@@ -49,7 +49,21 @@ pub struct ObjExtras<'a> {
 
 /// Area-weighted vertex normals of `faces` at `positions` (Newell's polygon normal).
 pub fn vertex_normals(positions: &[[f32; 3]], faces: &[Vec<u32>]) -> Vec<[f32; 3]> {
-    let mut n = vec![[0.0f64; 3]; positions.len()];
+    welded_vertex_normals(positions, faces, None)
+}
+
+/// Vertex normals where the vertices that `weld` maps to one particle (the copies a package
+/// splits along a UV seam) share one normal, so the seam does not show in the shading.
+pub fn welded_vertex_normals(
+    positions: &[[f32; 3]],
+    faces: &[Vec<u32>],
+    weld: Option<&[u32]>,
+) -> Vec<[f32; 3]> {
+    let slot = |i: u32| weld.map_or(i as usize, |w| w[i as usize] as usize);
+    let slots = weld.map_or(positions.len(), |w| {
+        w.iter().map(|&s| s as usize + 1).max().unwrap_or(0)
+    });
+    let mut n = vec![[0.0f64; 3]; slots];
     for f in faces {
         let mut face = [0.0f64; 3];
         for k in 0..f.len() {
@@ -61,12 +75,13 @@ pub fn vertex_normals(positions: &[[f32; 3]], faces: &[Vec<u32>]) -> Vec<[f32; 3
         }
         for &i in f {
             for c in 0..3 {
-                n[i as usize][c] += face[c];
+                n[slot(i)][c] += face[c];
             }
         }
     }
-    n.iter()
-        .map(|v| {
+    (0..positions.len() as u32)
+        .map(|i| {
+            let v = n[slot(i)];
             let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             if l > 0.0 {
                 [(v[0] / l) as f32, (v[1] / l) as f32, (v[2] / l) as f32]

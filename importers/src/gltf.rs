@@ -13,7 +13,7 @@ use base64::Engine;
 use gltf::mesh::Mode;
 use nalgebra::{Matrix4, Point3};
 
-use crate::{weld, ImportError, ImportedMesh};
+use crate::{weld, GltfLayout, GltfPart, ImportError, ImportedMesh};
 
 /// Where in the file a primitive is, for messages.
 fn primitive_name(mesh: &gltf::Mesh, p: usize) -> String {
@@ -24,14 +24,24 @@ fn primitive_name(mesh: &gltf::Mesh, p: usize) -> String {
 }
 
 pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
+    load_nodes(path, &[])
+}
+
+/// Reads only the mesh nodes named in `nodes` (by node or mesh name; all if empty): the cloth
+/// of a scene that also holds a table, a character, a camera.
+pub fn load_nodes(path: &Path, nodes: &[String]) -> Result<ImportedMesh, ImportError> {
     let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    parse(path, &bytes)
+    parse_nodes(path, &bytes, nodes)
 }
 
 pub fn parse(path: &Path, bytes: &[u8]) -> Result<ImportedMesh, ImportError> {
+    parse_nodes(path, bytes, &[])
+}
+
+fn parse_nodes(path: &Path, bytes: &[u8], wanted: &[String]) -> Result<ImportedMesh, ImportError> {
     let fail = |message: String| ImportError::Gltf {
         path: path.to_path_buf(),
         message,
@@ -48,18 +58,29 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<ImportedMesh, ImportError> {
     // (first face, first vertex, name) of each primitive, to name the element of a mesh issue.
     let mut primitives: Vec<(usize, u32, String)> = Vec::new();
     let doc = &gltf.document;
-    let scene = doc.default_scene().or_else(|| doc.scenes().next());
-    let mut stack: Vec<(gltf::Node, Matrix4<f64>)> = match scene {
-        Some(s) => s.nodes().map(|n| (n, Matrix4::identity())).collect(),
-        None => Vec::new(),
+    let mut parts = Vec::new();
+    let all = mesh_nodes(doc);
+    let named = |n: &gltf::Node, name: &String| {
+        n.name() == Some(name.as_str()) || n.mesh().and_then(|m| m.name()) == Some(name.as_str())
     };
-    stack.reverse();
-    while let Some((node, parent)) = stack.pop() {
-        let local = Matrix4::from(node.transform().matrix()).cast::<f64>();
-        let world = parent * local;
-        let mut children: Vec<_> = node.children().map(|c| (c, world)).collect();
-        children.reverse();
-        stack.extend(children);
+    if let Some(missing) = wanted
+        .iter()
+        .find(|w| !all.iter().any(|(n, _)| named(n, w)))
+    {
+        let names: Vec<&str> = all.iter().filter_map(|(n, _)| n.name()).collect();
+        return Err(fail(format!(
+            "no mesh node or mesh named `{missing}` in the scene (mesh nodes: {})",
+            if names.is_empty() {
+                "none named".to_string()
+            } else {
+                names.join(", ")
+            }
+        )));
+    }
+    for (node, world) in all {
+        if !wanted.is_empty() && !wanted.iter().any(|w| named(&node, w)) {
+            continue;
+        }
         let Some(mesh) = node.mesh() else { continue };
         let first_of_node = positions.len() as u32;
         for (p, prim) in mesh.primitives().enumerate() {
@@ -86,6 +107,22 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<ImportedMesh, ImportError> {
                 positions.push([q.x, q.y, q.z]);
             }
             let count = positions.len() as u32 - base;
+            let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(|n| n.collect());
+            if normals.as_ref().is_some_and(|n| n.len() != count as usize) {
+                return Err(fail(format!(
+                    "{here}: NORMAL and POSITION have different counts"
+                )));
+            }
+            parts.push(GltfPart {
+                node: node.index(),
+                mesh: mesh.index(),
+                primitive: p,
+                first: base,
+                count,
+                world: world.as_slice().try_into().unwrap(),
+                normals,
+                targets: prim.morph_targets().len(),
+            });
             match reader.read_tex_coords(0) {
                 Some(t) => uvs.extend(t.into_f32().map(|t| [t[0] as f64, 1.0 - t[1] as f64])),
                 None => all_uvs = false,
@@ -118,7 +155,11 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<ImportedMesh, ImportError> {
         return Err(fail("the scene has no mesh with triangles".into()));
     }
     let uvs = (all_uvs && uvs.len() == positions.len()).then_some(uvs);
-    let imported = weld(&positions, uvs, faces, groups);
+    let mut imported = weld(&positions, uvs, faces, groups);
+    imported.gltf_layout = Some(GltfLayout {
+        source: path.to_path_buf(),
+        parts,
+    });
     imported.mesh.check().map_err(|issue| {
         let at = |face: usize| {
             let p = primitives.partition_point(|q| q.0 <= face) - 1;
@@ -133,6 +174,70 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<ImportedMesh, ImportError> {
         }
     })?;
     Ok(imported)
+}
+
+/// The mesh nodes of the default scene (else the first), depth first in file order, each with
+/// its world transform: the order in which the file's vertices are numbered.
+fn mesh_nodes(doc: &gltf::Document) -> Vec<(gltf::Node<'_>, Matrix4<f64>)> {
+    let scene = doc.default_scene().or_else(|| doc.scenes().next());
+    let mut stack: Vec<(gltf::Node, Matrix4<f64>)> = match scene {
+        Some(s) => s.nodes().map(|n| (n, Matrix4::identity())).collect(),
+        None => Vec::new(),
+    };
+    stack.reverse();
+    let mut out = Vec::new();
+    while let Some((node, parent)) = stack.pop() {
+        let world = parent * Matrix4::from(node.transform().matrix()).cast::<f64>();
+        let mut children: Vec<_> = node.children().map(|c| (c, world)).collect();
+        children.reverse();
+        stack.extend(children);
+        if node.mesh().is_some() {
+            out.push((node, world));
+        }
+    }
+    out
+}
+
+/// A glTF file as it is: its JSON, untouched, and the bytes of each of its buffers (for writing
+/// the file back with the cloth animated).
+pub struct RawGltf {
+    pub json: serde_json::Value,
+    pub buffers: Vec<Vec<u8>>,
+}
+
+/// A glTF file read whole: its bytes, its document and its buffers (checked against their views
+/// and accessors).
+fn open(path: &Path) -> Result<(Vec<u8>, gltf::Gltf, Vec<Vec<u8>>), ImportError> {
+    let fail = |message: String| ImportError::Gltf {
+        path: path.to_path_buf(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| fail(e.to_string()))?;
+    let buffers = load_buffers(path, &gltf).map_err(fail)?;
+    check_accessors(&gltf.document, &buffers).map_err(fail)?;
+    Ok((bytes, gltf, buffers))
+}
+
+pub fn read_raw(path: &Path) -> Result<RawGltf, ImportError> {
+    let fail = |message: String| ImportError::Gltf {
+        path: path.to_path_buf(),
+        message,
+    };
+    let (bytes, _, buffers) = open(path)?;
+    let text: Vec<u8> = if bytes.starts_with(b"glTF") {
+        gltf::Glb::from_slice(&bytes)
+            .map_err(|e| fail(e.to_string()))?
+            .json
+            .into_owned()
+    } else {
+        bytes
+    };
+    let json = serde_json::from_slice(&text).map_err(|e| fail(e.to_string()))?;
+    Ok(RawGltf { json, buffers })
 }
 
 /// The bytes of every buffer: the GLB's binary chunk, a base64 data URI, or a file beside the glTF.
@@ -394,86 +499,99 @@ pub(crate) mod tests {
     }
 }
 
-/// A morph-target animation as weft writes it (`weft_exporters::gltf`), read back as frames: the
-/// first mesh primitive's positions plus its targets weighted by the first animation's weights at
-/// every keyframe. Returns (times, frames).
+/// A morph-target animation as weft writes it (`weft_exporters::gltf`, into a new file or the
+/// user's own), read back as frames in the importer's vertex order: every mesh node's primitives,
+/// positions plus targets weighted at each keyframe by the channel driving that node's weights,
+/// through the node's world transform. Where some nodes are animated, only those are read (the
+/// cloth, not the table beside it); else every mesh node at rest. Returns (times, frames).
 pub fn read_morph_animation(path: &Path) -> Result<(Vec<f32>, Vec<Vec<[f32; 3]>>), ImportError> {
     let fail = |message: String| ImportError::Gltf {
         path: path.to_path_buf(),
         message,
     };
-    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| fail(e.to_string()))?;
-    let buffers = load_buffers(path, &gltf).map_err(fail)?;
-    check_accessors(&gltf.document, &buffers).map_err(fail)?;
+    let (_, gltf, buffers) = open(path)?;
     let data = |b: gltf::Buffer| Some(&buffers[b.index()][..]);
-    let mesh = gltf
-        .document
-        .meshes()
-        .next()
-        .ok_or_else(|| fail("no mesh".into()))?;
-    let prim = mesh
-        .primitives()
-        .next()
-        .ok_or_else(|| fail("no primitive".into()))?;
-    let reader = prim.reader(data);
-    let rest: Vec<[f32; 3]> = reader
-        .read_positions()
-        .ok_or_else(|| fail("no POSITION".into()))?
-        .collect();
-    let targets: Vec<Vec<[f32; 3]>> = reader
-        .read_morph_targets()
-        .map(|(p, _, _)| p.map(|p| p.collect()).unwrap_or_default())
-        .collect();
-    let Some(animation) = gltf.document.animations().next() else {
-        return Ok((vec![0.0], vec![rest]));
-    };
-    let channel = animation
-        .channels()
-        .next()
-        .ok_or_else(|| fail("an animation without channels".into()))?;
-    let r = channel.reader(data);
-    let times: Vec<f32> = r
-        .read_inputs()
-        .ok_or_else(|| fail("no keyframe times".into()))?
-        .collect();
-    let weights: Vec<f32> = match r.read_outputs() {
-        Some(gltf::animation::util::ReadOutputs::MorphTargetWeights(w)) => w.into_f32().collect(),
-        _ => {
-            return Err(fail(
-                "the animation does not drive morph-target weights".into(),
-            ))
+    // The weights channel of each node, and the keyframe times they share.
+    let mut times: Option<Vec<f32>> = None;
+    let mut weights_of: BTreeMap<usize, Vec<f32>> = BTreeMap::new();
+    for animation in gltf.document.animations() {
+        for channel in animation.channels() {
+            if channel.target().property() != gltf::animation::Property::MorphTargetWeights {
+                continue;
+            }
+            let r = channel.reader(data);
+            let input: Vec<f32> = r
+                .read_inputs()
+                .ok_or_else(|| fail("a weights channel without keyframe times".into()))?
+                .collect();
+            let w: Vec<f32> = match r.read_outputs() {
+                Some(gltf::animation::util::ReadOutputs::MorphTargetWeights(w)) => {
+                    w.into_f32().collect()
+                }
+                _ => return Err(fail("a weights channel without weights".into())),
+            };
+            match &times {
+                Some(t) if *t != input => {
+                    return Err(fail(format!(
+                        "animation {}: weights channels with different keyframe times",
+                        animation.index()
+                    )))
+                }
+                _ => times = Some(input),
+            }
+            weights_of
+                .entry(channel.target().node().index())
+                .or_insert(w);
         }
-    };
-    let t = targets.len();
-    if weights.len() != times.len() * t {
-        return Err(fail(format!(
-            "{} weights for {} keyframes of {t} targets",
-            weights.len(),
-            times.len()
-        )));
     }
-    let frames = (0..times.len())
-        .map(|k| {
-            let w = &weights[k * t..(k + 1) * t];
-            rest.iter()
-                .enumerate()
-                .map(|(v, r)| {
+    let times = times.unwrap_or_else(|| vec![0.0]);
+    let mut frames: Vec<Vec<[f32; 3]>> = vec![Vec::new(); times.len()];
+    for (node, world) in mesh_nodes(&gltf.document) {
+        // With an animation, the animated nodes are the cache (a table beside the cloth is not).
+        if !weights_of.is_empty() && !weights_of.contains_key(&node.index()) {
+            continue;
+        }
+        let mesh = node.mesh().unwrap();
+        let weights = weights_of.get(&node.index());
+        for prim in mesh.primitives() {
+            let reader = prim.reader(data);
+            let rest: Vec<[f32; 3]> = reader
+                .read_positions()
+                .ok_or_else(|| fail(format!("mesh {}: no POSITION", mesh.index())))?
+                .collect();
+            let targets: Vec<Vec<[f32; 3]>> = reader
+                .read_morph_targets()
+                .map(|(p, _, _)| p.map(|p| p.collect()).unwrap_or_default())
+                .collect();
+            let t = targets.len();
+            if let Some(w) = weights {
+                if w.len() != times.len() * t {
+                    return Err(fail(format!(
+                        "node {}: {} weights for {} keyframes of {t} targets",
+                        node.index(),
+                        w.len(),
+                        times.len()
+                    )));
+                }
+            }
+            for (k, frame) in frames.iter_mut().enumerate() {
+                let w = weights.map(|w| &w[k * t..(k + 1) * t]);
+                for (v, r) in rest.iter().enumerate() {
                     let mut p = *r;
-                    for (j, target) in targets.iter().enumerate() {
-                        if w[j] != 0.0 {
-                            for c in 0..3 {
-                                p[c] += w[j] * target[v][c];
+                    if let Some(w) = w {
+                        for (j, target) in targets.iter().enumerate() {
+                            if w[j] != 0.0 && !target.is_empty() {
+                                for c in 0..3 {
+                                    p[c] += w[j] * target[v][c];
+                                }
                             }
                         }
                     }
-                    p
-                })
-                .collect()
-        })
-        .collect();
+                    let q = world.transform_point(&Point3::new(p[0], p[1], p[2]).cast::<f64>());
+                    frame.push([q.x as f32, q.y as f32, q.z as f32]);
+                }
+            }
+        }
+    }
     Ok((times, frames))
 }

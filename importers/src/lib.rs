@@ -21,6 +21,34 @@ pub struct ImportedMesh {
     pub triangle_face: Vec<u32>,
     /// For an OBJ, what it had besides positions, so frames can be written back textured.
     pub obj_layout: Option<ObjLayout>,
+    /// For a glTF, where each primitive's vertices came from, so the cache can be written back
+    /// into the user's own file.
+    pub gltf_layout: Option<GltfLayout>,
+}
+
+/// The glTF a mesh was read from and, per primitive read, its place in that file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GltfLayout {
+    pub source: PathBuf,
+    pub parts: Vec<GltfPart>,
+}
+
+/// One triangle primitive of one mesh node: file vertices `first..first + count` are its
+/// vertices in accessor order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GltfPart {
+    pub node: usize,
+    pub mesh: usize,
+    pub primitive: usize,
+    pub first: u32,
+    pub count: u32,
+    /// The node's world transform (column-major 4×4) that took the accessor's positions to the
+    /// positions simulated.
+    pub world: [f64; 16],
+    /// The primitive's own NORMAL attribute (local space), if it had one.
+    pub normals: Option<Vec<[f32; 3]>>,
+    /// How many morph targets the primitive already had.
+    pub targets: usize,
 }
 
 /// What an OBJ holds besides its positions and faces: texture coordinates, which of them each
@@ -65,6 +93,21 @@ pub enum ImportError {
 
 /// Reads a mesh, choosing the reader by extension.
 pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
+    load_nodes(path, &[])
+}
+
+/// Reads a mesh; from a glTF, only the mesh nodes named in `nodes` (all if empty).
+pub fn load_nodes(path: &Path, nodes: &[String]) -> Result<ImportedMesh, ImportError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    if !nodes.is_empty() && !matches!(ext.as_deref(), Some("gltf") | Some("glb")) {
+        return Err(ImportError::Gltf {
+            path: path.to_path_buf(),
+            message: "choosing mesh nodes (`nodes = [...]`) needs a glTF file".into(),
+        });
+    }
     match path
         .extension()
         .and_then(|e| e.to_str())
@@ -72,7 +115,7 @@ pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
         .as_deref()
     {
         Some("obj") => obj::load(path),
-        Some("gltf") | Some("glb") => gltf::load(path),
+        Some("gltf") | Some("glb") => gltf::load_nodes(path, nodes),
         _ => Err(ImportError::Unsupported {
             path: path.to_path_buf(),
         }),
@@ -134,5 +177,6 @@ pub(crate) fn weld(
         file_faces: faces,
         triangle_face,
         obj_layout: None,
+        gltf_layout: None,
     }
 }
