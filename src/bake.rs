@@ -25,6 +25,7 @@ pub fn world(loaded: &LoadedScene) -> World {
     for c in &loaded.cloths {
         world.add_cloth(&c.name, c.model.clone());
     }
+    world.add_bodies(&loaded.bodies);
     world
 }
 
@@ -256,6 +257,37 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
         indicatif::ProgressBar::hidden()
     };
     let dt = 1.0 / loaded.scene.fps;
+    // Rigid bodies: their transforms per frame, written as JSON at the end.
+    let mut body_frames: Vec<serde_json::Value> = Vec::new();
+    let body_frame = |world: &World, frame: usize| -> serde_json::Value {
+        let b = world.bodies.as_ref().unwrap();
+        let place = |p: Vec3| {
+            loaded
+                .scene
+                .output
+                .place([p.x as f32, p.y as f32, p.z as f32])
+        };
+        serde_json::json!({
+            "frame": frame,
+            "time": frame as f64 * dt,
+            "bodies": (0..b.len()).map(|k| {
+                let (x, r) = b.pose(k);
+                let mut q = nalgebra::UnitQuaternion::from_scaled_axis(r);
+                if loaded.scene.output.up == "z" {
+                    // Z-up turns the world by +90° about X: q' = r q r⁻¹.
+                    let turn = nalgebra::UnitQuaternion::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2);
+                    q = turn * q * turn.inverse();
+                }
+                serde_json::json!({
+                    "translation": place(x),
+                    "rotation_xyzw": [q.i, q.j, q.k, q.w],
+                })
+            }).collect::<Vec<_>>(),
+        })
+    };
+    if world.bodies.is_some() {
+        body_frames.push(body_frame(&world, 0));
+    }
     let mut result = Ok(());
     for frame in 1..=frames {
         let step = std::time::Instant::now();
@@ -265,6 +297,9 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             result = Err(anyhow::Error::new(e)
                 .context(format!("frames 0–{} were written and are valid", frame - 1)));
             break;
+        }
+        if world.bodies.is_some() {
+            body_frames.push(body_frame(&world, frame));
         }
         for (k, (c, lc)) in world.cloths.iter().zip(&loaded.cloths).enumerate() {
             let x = as_written(loaded, &c.state.positions, &lc.imported.file_to_sim);
@@ -327,6 +362,21 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
                 weft_exporters::gltf::write(&path, &mesh, &times, frames)?
             }
         }
+    }
+    if let Some(b) = &world.bodies {
+        let path = out.join("bodies.json");
+        let doc = serde_json::json!({
+            "bodies": b.names(&world.colliders),
+            "fps": loaded.scene.fps,
+            "up": loaded.scene.output.up,
+            "units_per_metre": loaded.scene.output.scale,
+            "note": "per frame, each body's translation (in the files' units and up axis) and rotation as a unit quaternion (x, y, z, w)",
+            "frames": body_frames,
+        });
+        weft_exporters::write_atomically(&path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &doc).map_err(std::io::Error::other)
+        })?;
+        files.push(path);
     }
     let simulation_s = simulation.as_secs_f64();
     result.map(|_| BakeReport {

@@ -1,12 +1,178 @@
 //! Built-in scenes that need no input files.
 
 use anyhow::{bail, Result};
-use weft_core::mesh::grid;
+use weft_core::mesh::{grid, sheet};
+use weft_core::{TriMesh, Vec3};
 use weft_importers::ImportedMesh;
 
-use crate::scene::{ClothSpec, ColliderSpec, LoadedScene, MaterialOverrides, Output, Scene};
+use crate::scene::{
+    BodySpec, ClothSpec, ColliderSpec, KeySpec, LoadedScene, MaterialOverrides, Output, Pin, Scene,
+};
 
-pub const NAMES: &[&str] = &["tablecloth"];
+pub const NAMES: &[&str] = &["tablecloth", "hammock", "drop-on-box", "paddle", "flag"];
+
+/// A generated sheet as if read from an OBJ of it (UVs included, so caches come textured).
+fn imported(mesh: TriMesh, group: &str) -> ImportedMesh {
+    let faces: Vec<Vec<u32>> = mesh.triangles.iter().map(|t| t.to_vec()).collect();
+    let layout = mesh.uvs.as_ref().map(|uvs| weft_importers::ObjLayout {
+        texcoords: uvs.clone(),
+        face_texcoords: faces
+            .iter()
+            .map(|f| f.iter().map(|&v| Some(v)).collect())
+            .collect(),
+        normals: true,
+        statements: vec![(0, format!("g {group}"))],
+    });
+    ImportedMesh {
+        file_to_sim: (0..mesh.positions.len() as u32).collect(),
+        triangle_face: (0..mesh.triangles.len() as u32).collect(),
+        file_faces: faces,
+        mesh,
+        obj_layout: layout,
+        gltf_layout: None,
+    }
+}
+
+fn cloth(name: &str, preset: &str, pin: Vec<Pin>) -> ClothSpec {
+    ClothSpec {
+        name: name.into(),
+        mesh: format!("{name}.obj").into(),
+        nodes: Vec::new(),
+        preset: preset.into(),
+        material: MaterialOverrides::default(),
+        bending: Default::default(),
+        pin,
+    }
+}
+
+fn collider(name: &str, shape: &str) -> ColliderSpec {
+    ColliderSpec {
+        name: name.into(),
+        shape: shape.into(),
+        radius: None,
+        half_height: None,
+        half_extents: None,
+        normal: None,
+        translation: [0.0; 3],
+        rotation: [0.0; 3],
+        friction: None,
+        thickness: 0.0,
+        keys: Vec::new(),
+    }
+}
+
+fn body(name: &str, shape: &str, translation: [f64; 3], density: f64) -> BodySpec {
+    BodySpec {
+        name: name.into(),
+        shape: shape.into(),
+        radius: None,
+        half_height: None,
+        half_extents: None,
+        translation,
+        rotation: [0.0; 3],
+        velocity: [0.0; 3],
+        angular_velocity: [0.0; 3],
+        density,
+        friction: 0.5,
+        restitution: 0.0,
+        dynamic: true,
+    }
+}
+
+fn scene(frames: usize, cloths: Vec<ClothSpec>) -> Scene {
+    Scene {
+        frames,
+        fps: 25.0,
+        gravity: [0.0, -9.81, 0.0],
+        air: Default::default(),
+        solver: Default::default(),
+        output: Output::default(),
+        cloths,
+        colliders: Vec::new(),
+        bodies: Vec::new(),
+        presets: Vec::new(),
+    }
+}
+
+/// `hammock`: a denim sheet 1.0 m wide, slung between four corners 1.6 m apart and 1 m up
+/// (sagging 0.3 m: it is longer than the span), catches a 4.2 kg ball (r = 0.15 m) dropped from
+/// 0.9 m above its lowest point; both settle.
+pub fn hammock(n: usize) -> Result<(Scene, ImportedMesh)> {
+    let mesh = sheet(n * 8 / 5, n, |u, v| {
+        let sag = 0.3 * (std::f64::consts::PI * u).sin();
+        Vec3::new(-0.8 + 1.6 * u, 1.0 - sag, -0.5 + v)
+    });
+    let mut s = scene(
+        100,
+        vec![cloth(
+            "hammock",
+            "denim",
+            vec![Pin::Group("corners".into())],
+        )],
+    );
+    let mut ball = body("ball", "sphere", [0.0, 1.6, 0.0], 300.0);
+    ball.radius = Some(0.15);
+    s.bodies.push(ball);
+    Ok((s, imported(mesh, "hammock")))
+}
+
+/// `drop-on-box`: a 1.2 m cotton square falls from 0.3 m onto a 0.5 m box of 25 kg resting on
+/// the floor (rapier); both settle.
+pub fn drop_on_box(n: usize) -> Result<(Scene, ImportedMesh)> {
+    let mesh = grid(1.2, n, 0.8);
+    let mut s = scene(75, vec![cloth("cloth", "cotton", vec![])]);
+    let mut floor = collider("floor", "plane");
+    floor.normal = Some([0.0, 1.0, 0.0]);
+    floor.friction = Some(0.6);
+    s.colliders.push(floor);
+    let mut b = body("box", "box", [0.0, 0.25, 0.0], 200.0);
+    b.half_extents = Some([0.25, 0.25, 0.25]);
+    s.bodies.push(b);
+    Ok((s, imported(mesh, "cloth")))
+}
+
+/// `paddle`: a 1 m cotton sheet hangs from its top edge; at 0.2 s a thin paddle (0.3 × 0.3 ×
+/// 0.02 m, keyframed) sweeps through where it hangs at 11.7 m/s and on for 0.3 m.
+pub fn paddle(n: usize) -> Result<(Scene, ImportedMesh)> {
+    // u runs down from the top edge (group edge_u0), v across.
+    let mesh = sheet(n, n, |u, v| Vec3::new(-0.5 + v, 1.5 - u, 0.0));
+    let mut s = scene(
+        25,
+        vec![cloth("sheet", "cotton", vec![Pin::Group("edge_u0".into())])],
+    );
+    let mut p = collider("paddle", "box");
+    p.half_extents = Some([0.15, 0.15, 0.01]);
+    p.friction = Some(0.3);
+    for (time, z) in [(0.0, -0.4), (0.2, -0.4), (0.26, 0.3)] {
+        p.keys.push(KeySpec {
+            time,
+            translation: [0.0, 0.8, z],
+            rotation: [0.0; 3],
+        });
+    }
+    s.colliders.push(p);
+    Ok((s, imported(mesh, "sheet")))
+}
+
+/// `flag`: a 1.2 × 0.8 m polyester-like (silk preset) flag pinned along a 2 m pole flies in a
+/// 6 m/s wind.
+pub fn flag(n: usize) -> Result<(Scene, ImportedMesh)> {
+    // u along the flag from the pole (group edge_u0 at the pole), v down.
+    let mesh = sheet(n * 3 / 2, n, |u, v| {
+        Vec3::new(0.03 + 1.2 * u, 2.0 - 0.8 * v, 0.0)
+    });
+    let mut s = scene(
+        100,
+        vec![cloth("flag", "silk", vec![Pin::Group("edge_u0".into())])],
+    );
+    let mut pole = collider("pole", "capsule");
+    pole.radius = Some(0.025);
+    pole.half_height = Some(1.0);
+    pole.translation = [0.0, 1.0, 0.0];
+    s.colliders.push(pole);
+    s.air.wind = [6.0, 0.0, 0.5];
+    Ok((s, imported(mesh, "flag")))
+}
 
 /// The reference scene (`shared/scenes/tablecloth.md`): a 2.40 m cotton square at y = 1.10,
 /// subdivided `n` times a side, dropped onto a 0.90 m-radius tabletop (top face y = 0.90,
@@ -15,64 +181,36 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
     if n == 0 {
         bail!("--subdivisions must be at least 1");
     }
-    let mesh = grid(2.4, n, 1.1);
-    let faces: Vec<Vec<u32>> = mesh.triangles.iter().map(|t| t.to_vec()).collect();
-    // The grid's UVs, as an OBJ of it would carry them, so the demo's caches come textured.
-    let layout = mesh.uvs.as_ref().map(|uvs| weft_importers::ObjLayout {
-        texcoords: uvs.clone(),
-        face_texcoords: faces
-            .iter()
-            .map(|f| f.iter().map(|&v| Some(v)).collect())
-            .collect(),
-        normals: true,
-        statements: vec![(0, "g tablecloth".into())],
-    });
-    let imported = ImportedMesh {
-        file_to_sim: (0..mesh.positions.len() as u32).collect(),
-        triangle_face: (0..mesh.triangles.len() as u32).collect(),
-        file_faces: faces,
-        mesh,
-        obj_layout: layout,
-        gltf_layout: None,
-    };
-    let scene = Scene {
-        frames: 100,
-        fps: 25.0,
-        gravity: [0.0, -9.81, 0.0],
-        air: Default::default(),
-        solver: Default::default(),
-        output: Output::default(),
-        cloths: vec![ClothSpec {
-            name: "tablecloth".into(),
-            mesh: "tablecloth.obj".into(),
-            nodes: Vec::new(),
-            preset: "cotton".into(),
-            material: MaterialOverrides::default(),
-            bending: Default::default(),
-            pin: vec![],
-        }],
-        colliders: vec![ColliderSpec {
-            name: "tabletop".into(),
-            shape: "cylinder".into(),
-            radius: Some(0.9),
-            half_height: Some(0.05),
-            half_extents: None,
-            normal: None,
-            translation: [0.0, 0.85, 0.0],
-            rotation: [0.0; 3],
-            friction: Some(0.8),
-            thickness: 0.0,
-        }],
-        presets: Vec::new(),
-    };
-    Ok((scene, imported))
+    let mut s = scene(100, vec![cloth("tablecloth", "cotton", vec![])]);
+    let mut top = collider("tabletop", "cylinder");
+    top.radius = Some(0.9);
+    top.half_height = Some(0.05);
+    top.translation = [0.0, 0.85, 0.0];
+    top.friction = Some(0.8);
+    s.colliders.push(top);
+    Ok((s, imported(grid(2.4, n, 1.1), "tablecloth")))
+}
+
+/// A demo's scene and cloth mesh by name.
+pub fn scene_and_mesh(name: &str, subdivisions: usize) -> Result<(Scene, ImportedMesh)> {
+    if subdivisions == 0 {
+        bail!("--subdivisions must be at least 1");
+    }
+    match name {
+        "tablecloth" => tablecloth(subdivisions),
+        "hammock" => hammock(subdivisions),
+        "drop-on-box" => drop_on_box(subdivisions),
+        "paddle" => paddle(subdivisions),
+        "flag" => flag(subdivisions),
+        other => bail!("unknown demo `{other}` (known: {})", NAMES.join(", ")),
+    }
 }
 
 /// A demo by name, loaded and ready to bake.
 pub fn load(name: &str, subdivisions: usize) -> Result<LoadedScene> {
     match name {
-        "tablecloth" => {
-            let (scene, mesh) = tablecloth(subdivisions)?;
+        "tablecloth" | "hammock" | "drop-on-box" | "paddle" | "flag" => {
+            let (scene, mesh) = scene_and_mesh(name, subdivisions)?;
             scene.build(vec![mesh])
         }
         other => bail!("unknown demo `{other}` (known: {})", NAMES.join(", ")),

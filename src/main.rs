@@ -322,22 +322,35 @@ fn bake_command(a: BakeArgs) -> Result<()> {
 }
 
 fn write_scene(name: &str, subdivisions: usize, dir: &PathBuf) -> Result<()> {
-    if name != "tablecloth" {
-        bail!("unknown demo `{name}` (known: {})", demo::NAMES.join(", "));
-    }
-    let (scene, mesh) = demo::tablecloth(subdivisions)?;
+    let (mut scene, mesh) = demo::scene_and_mesh(name, subdivisions)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let rest = bake::as_f32(&mesh.mesh.positions);
     weft_exporters::obj::write(
         &dir.join(&scene.cloths[0].mesh),
         &rest,
         &mesh.file_faces,
-        "weft demo tablecloth",
+        &format!("weft demo {name}"),
     )?;
+    // The OBJ written has no groups: pins by group become the group's vertex indices.
+    let pins: Vec<weft::scene::Pin> = scene.cloths[0]
+        .pin
+        .iter()
+        .flat_map(|p| match p {
+            weft::scene::Pin::Group(g) => mesh.mesh.groups[g]
+                .iter()
+                .map(|&v| weft::scene::Pin::Vertex(v))
+                .collect(),
+            v => vec![v.clone()],
+        })
+        .collect();
+    scene.cloths[0].pin = pins;
     let text = toml::to_string_pretty(&scene).context("cannot write the scene as TOML")?;
-    let path = dir.join("tablecloth.toml");
+    let path = dir.join(format!("{name}.toml"));
     weft_exporters::write_atomically(&path, |w| {
-        writeln!(w, "# The reference tablecloth scene, written by `weft bake --demo tablecloth --write-scene`.")?;
+        writeln!(
+            w,
+            "# The `{name}` demo scene, written by `weft bake --demo {name} --write-scene`."
+        )?;
         writeln!(w, "# Bake it with: weft bake {}", path.display())?;
         w.write_all(text.as_bytes())
     })?;

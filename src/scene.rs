@@ -32,6 +32,9 @@ pub struct Scene {
     pub cloths: Vec<ClothSpec>,
     #[serde(default, rename = "collider")]
     pub colliders: Vec<ColliderSpec>,
+    /// Rigid bodies, simulated by rapier3d and coupled with the cloth both ways.
+    #[serde(default, rename = "body", skip_serializing_if = "Vec::is_empty")]
+    pub bodies: Vec<BodySpec>,
     /// Folders of user presets (`*.toml`, as in `presets/fabrics/`), relative to the scene file;
     /// a user preset replaces a built-in one of the same name.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -67,6 +70,15 @@ mod defaults {
     }
     pub fn gravity() -> [f64; 3] {
         [0.0, -9.81, 0.0]
+    }
+    pub fn density() -> f64 {
+        1000.0
+    }
+    pub fn body_friction() -> f64 {
+        0.5
+    }
+    pub fn yes() -> bool {
+        true
     }
     pub fn formats() -> Vec<String> {
         vec!["pc2".into(), "obj".into()]
@@ -221,6 +233,101 @@ pub struct ColliderSpec {
     pub friction: Option<f64>,
     #[serde(default)]
     pub thickness: f64,
+    /// Keyframes of a kinematic collider (linear between keys, held outside them); its
+    /// `translation` and `rotation` are then the first key's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub keys: Vec<KeySpec>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeySpec {
+    /// s.
+    pub time: f64,
+    #[serde(default)]
+    pub translation: [f64; 3],
+    /// Axis × angle, radians.
+    #[serde(default)]
+    pub rotation: [f64; 3],
+}
+
+/// A rigid body: a shape (as for colliders), its pose and velocity, density and friction.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodySpec {
+    pub name: String,
+    /// "box", "sphere", "cylinder" or "capsule".
+    pub shape: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_height: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_extents: Option<[f64; 3]>,
+    #[serde(default)]
+    pub translation: [f64; 3],
+    #[serde(default)]
+    pub rotation: [f64; 3],
+    /// m/s.
+    #[serde(default)]
+    pub velocity: [f64; 3],
+    /// rad/s.
+    #[serde(default)]
+    pub angular_velocity: [f64; 3],
+    /// kg/m³ (default 1000, water).
+    #[serde(default = "defaults::density")]
+    pub density: f64,
+    #[serde(default = "defaults::body_friction")]
+    pub friction: f64,
+    #[serde(default)]
+    pub restitution: f64,
+    /// `false` for a body that stays put (others rest on it).
+    #[serde(default = "defaults::yes")]
+    pub dynamic: bool,
+}
+
+impl BodySpec {
+    pub fn build(&self) -> Result<weft_core::BodyDesc> {
+        let spec = ColliderSpec {
+            name: self.name.clone(),
+            shape: self.shape.clone(),
+            radius: self.radius,
+            half_height: self.half_height,
+            half_extents: self.half_extents,
+            normal: None,
+            translation: self.translation,
+            rotation: self.rotation,
+            friction: Some(self.friction),
+            thickness: 0.0,
+            keys: Vec::new(),
+        };
+        if self.shape == "plane" {
+            bail!(
+                "body `{}`: a plane cannot be a rigid body (use a [[collider]])",
+                self.name
+            );
+        }
+        if !(self.density.is_finite() && self.density > 0.0) {
+            bail!(
+                "body `{}`: density must be positive (kg/m³), got {}",
+                self.name,
+                self.density
+            );
+        }
+        let c = spec.build()?;
+        Ok(weft_core::BodyDesc {
+            name: self.name.clone(),
+            shape: c.shape,
+            translation: Vec3::from(self.translation),
+            rotation: Vec3::from(self.rotation),
+            linear_velocity: Vec3::from(self.velocity),
+            angular_velocity: Vec3::from(self.angular_velocity),
+            density: self.density,
+            friction: self.friction,
+            restitution: self.restitution,
+            dynamic: self.dynamic,
+        })
+    }
 }
 
 impl ColliderSpec {
@@ -256,9 +363,29 @@ impl ColliderSpec {
             "capsule" => ColliderShape::Capsule { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
             other => bail!("collider `{name}`: unknown shape `{other}` (known: plane, box, sphere, cylinder, capsule)"),
         };
-        let mut c = Collider::new(name, shape, v(self.translation), v(self.rotation));
+        let (translation, rotation) = match self.keys.first() {
+            Some(k) => (v(k.translation), v(k.rotation)),
+            None => (v(self.translation), v(self.rotation)),
+        };
+        let mut c = Collider::new(name, shape, translation, rotation);
         c.friction = self.friction;
         c.thickness = self.thickness;
+        if !self.keys.is_empty() {
+            if self.keys.windows(2).any(|w| w[1].time <= w[0].time) {
+                bail!("collider `{name}`: keys must be in increasing time");
+            }
+            c.track = Some(weft_core::Track {
+                keys: self
+                    .keys
+                    .iter()
+                    .map(|k| weft_core::Key {
+                        time: k.time,
+                        translation: v(k.translation),
+                        rotation: v(k.rotation),
+                    })
+                    .collect(),
+            });
+        }
         Ok(c)
     }
 }
@@ -272,6 +399,7 @@ pub struct LoadedCloth {
 
 /// A scene with its meshes read and its models built.
 pub struct LoadedScene {
+    pub bodies: Vec<weft_core::BodyDesc>,
     pub scene: Scene,
     pub cloths: Vec<LoadedCloth>,
     pub colliders: Vec<Collider>,
@@ -382,7 +510,13 @@ impl Scene {
             .iter()
             .map(|c| c.build())
             .collect::<Result<Vec<_>>>()?;
+        let bodies = self
+            .bodies
+            .iter()
+            .map(|b| b.build())
+            .collect::<Result<Vec<_>>>()?;
         Ok(LoadedScene {
+            bodies,
             scene: self,
             cloths,
             colliders,

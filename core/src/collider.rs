@@ -1,8 +1,10 @@
-//! Static colliders as parry shapes, and the contact pass every solver runs after its update.
+//! Colliders as parry shapes (static, keyframed, or driven by a rapier rigid body), and the
+//! continuous contact pass every solver runs after its update.
 //!
 //! This file is the seam to parry (glam types, f32): everything else in weft is nalgebra f64.
 
-use parry3d::bounding_volume::Aabb;
+use nalgebra::UnitQuaternion;
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Pose, Vector};
 use parry3d::query::Ray;
 use std::sync::Arc;
@@ -34,8 +36,49 @@ pub enum ColliderShape {
     },
 }
 
+/// A keyframe of a kinematic collider: where it is at `time` (s), rotation as axis × angle (rad).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Key {
+    pub time: f64,
+    pub translation: Vec3,
+    pub rotation: Vec3,
+}
+
+/// Keyframes, linear in translation and spherical-linear in rotation between them, held before the
+/// first and after the last.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Track {
+    pub keys: Vec<Key>,
+}
+
+impl Track {
+    /// Translation and rotation (axis × angle) at time `t`.
+    pub fn pose_at(&self, t: f64) -> (Vec3, Vec3) {
+        let k = &self.keys;
+        let after = k.partition_point(|key| key.time <= t);
+        if after == 0 {
+            return (k[0].translation, k[0].rotation);
+        }
+        if after == k.len() {
+            let last = &k[k.len() - 1];
+            return (last.translation, last.rotation);
+        }
+        let (a, b) = (&k[after - 1], &k[after]);
+        let s = ((t - a.time) / (b.time - a.time)).clamp(0.0, 1.0);
+        let (qa, qb) = (
+            UnitQuaternion::from_scaled_axis(a.rotation),
+            UnitQuaternion::from_scaled_axis(b.rotation),
+        );
+        let q = qa.try_slerp(&qb, s, 1e-9).unwrap_or(qa);
+        (a.translation.lerp(&b.translation, s), q.scaled_axis())
+    }
+}
+
 #[derive(Clone)]
-/// A static collider: a shape placed at `translation` with rotation `rotation` (axis × angle, rad).
+/// A collider: a shape placed at `translation` with rotation `rotation` (axis × angle, rad). One
+/// that moves (a keyframed `track`, or a rigid `body`) also knows where it was at the start of
+/// the substep and its velocity, so contact acts on the cloth's velocity relative to its surface
+/// and the continuous pass follows the motion of both.
 pub struct Collider {
     pub name: String,
     pub shape: ColliderShape,
@@ -43,11 +86,19 @@ pub struct Collider {
     pub friction: Option<f64>,
     /// Extra distance kept off this surface, added to the cloth's own thickness, m.
     pub thickness: f64,
+    /// Keyframes, for a kinematic collider.
+    pub track: Option<Track>,
+    /// The rigid body (index into the world's bodies) this collider is the surface of.
+    pub body: Option<usize>,
     translation: Vec3,
     rotation: Vec3,
     parry: Arc<dyn Shape>,
     pose: Pose,
+    previous_pose: Pose,
+    /// Bounds of the shape over the substep's motion.
     aabb: Aabb,
+    linear_velocity: Vec3,
+    angular_velocity: Vec3,
 }
 
 fn to_parry(v: &Vec3) -> Vector {
@@ -87,12 +138,46 @@ impl Collider {
             shape,
             friction: None,
             thickness: 0.0,
+            track: None,
+            body: None,
             translation,
             rotation,
             parry,
             pose,
+            previous_pose: pose,
             aabb,
+            linear_velocity: Vec3::zeros(),
+            angular_velocity: Vec3::zeros(),
         }
+    }
+
+    /// Whether the collider moves (keyframed or a rigid body).
+    pub fn moves(&self) -> bool {
+        self.track.is_some() || self.body.is_some()
+    }
+
+    /// Moves the collider to `translation` and `rotation` (axis × angle) over a step of `h`
+    /// seconds: the pose it had becomes the step's start, and its velocity that of the motion
+    /// (v = Δx / h, ω = axis-angle of q₁ q₀⁻¹ / h).
+    pub fn move_to(&mut self, translation: Vec3, rotation: Vec3, h: f64) {
+        let q0 = UnitQuaternion::from_scaled_axis(self.rotation);
+        let q1 = UnitQuaternion::from_scaled_axis(rotation);
+        self.linear_velocity = (translation - self.translation) / h;
+        self.angular_velocity = (q1 * q0.inverse()).scaled_axis() / h;
+        self.previous_pose = self.pose;
+        self.translation = translation;
+        self.rotation = rotation;
+        self.pose = Pose::new(to_parry(&translation), to_parry(&rotation));
+        self.aabb = self
+            .parry
+            .compute_aabb(&self.previous_pose)
+            .merged(&self.parry.compute_aabb(&self.pose));
+    }
+
+    /// Velocity of the collider's surface at world point `p` (v + ω × (p − x)).
+    #[inline]
+    pub fn velocity_at(&self, p: &Vec3) -> Vec3 {
+        self.linear_velocity + self.angular_velocity.cross(&(p - self.translation))
     }
 
     /// Where the shape's frame sits, m.
@@ -168,14 +253,18 @@ impl Collider {
     }
 
     /// Where the straight path `from → to` first enters the shape, with the outward normal there.
+    /// For a moving collider the path is taken in the shape's own frame (`from` against where
+    /// it was at the step's start, `to` against where it is), so a particle cannot slip through
+    /// a fast or thin collider; the point returned is on the shape where it is now.
     pub fn first_hit(&self, from: &Vec3, to: &Vec3) -> Option<(Vec3, Vec3)> {
-        let ray = Ray::new(to_parry(from), to_parry(&(to - from)));
-        let hit = self
-            .parry
-            .cast_ray_and_get_normal(&self.pose, &ray, 1.0, true)?;
+        let a = self.previous_pose.inverse_transform_point(to_parry(from));
+        let b = self.pose.inverse_transform_point(to_parry(to));
+        let ray = Ray::new(a, b - a);
+        let hit = self.parry.cast_local_ray_and_get_normal(&ray, 1.0, true)?;
+        let local = a + (b - a) * hit.time_of_impact;
         Some((
-            from + (to - from) * hit.time_of_impact as f64,
-            from_parry(hit.normal),
+            from_parry(self.pose.transform_point(local)),
+            from_parry(self.pose.rotation * hit.normal),
         ))
     }
 }
@@ -186,57 +275,128 @@ impl Collider {
 /// surface is removed (impulse `j_n = m Δv_n`, no bounce) and its tangential velocity reduced by at
 /// most `μ Δv_n` (Coulomb). Particles within the gap but outside are left to the contact springs
 /// of `contact`. Returns the number of impacts.
+#[allow(clippy::too_many_arguments)]
 pub fn resolve_contacts(
     colliders: &[Collider],
     previous: &[Vec3],
     positions: &mut [Vec3],
     velocities: &mut [Vec3],
     pinned: &[bool],
+    masses: &[f64],
     cloth_thickness: f64,
     cloth_friction: f64,
+    mut reactions: Option<&mut [crate::contact::Reaction]>,
 ) -> usize {
     let mut contacts = 0;
-    for c in colliders {
+    for (ci, c) in colliders.iter().enumerate() {
         let gap = cloth_thickness + c.thickness;
         let mu = c.friction.unwrap_or(cloth_friction);
-        for (((x, v), &pin), x0) in positions
+        for (i, (((x, v), &pin), x0)) in positions
             .iter_mut()
             .zip(velocities.iter_mut())
             .zip(pinned)
             .zip(previous)
+            .enumerate()
         {
-            if pin || !c.may_touch(x, gap) {
+            if pin || !c.may_cross(x0, x, gap) {
                 continue;
             }
             let (d, mut n) = c.signed_distance(x);
-            if d >= 0.0 {
-                continue;
-            }
+            let hit = if d < 0.0 {
+                match c.first_hit(x0, x) {
+                    Some(hit) if c.was_outside(x0) => Some(hit),
+                    _ => None,
+                }
+            } else {
+                // Ended outside: did it pass through on the way?
+                match c.crossed(x0, x, d) {
+                    Some(hit) => Some(hit),
+                    None => continue,
+                }
+            };
             contacts += 1;
-            match c.first_hit(x0, x) {
-                Some((entry, normal)) if c.signed_distance(x0).0 >= 0.0 => {
+            match hit {
+                Some((entry, normal)) => {
                     // Onto the entered face's plane, keeping the motion along it (friction below
                     // decides how much of that survives).
                     n = normal;
                     *x += n * (gap - (*x - entry).dot(&n));
                 }
-                _ => *x += n * (gap - d),
+                None => *x += n * (gap - d),
             }
-            let vn = v.dot(&n);
-            if vn < 0.0 {
-                let dvn = -vn;
-                let mut vt = *v - n * vn;
-                let st = vt.norm();
-                vt = if st <= mu * dvn {
+            // Velocity relative to the surface: no approach, tangential slip reduced (Coulomb).
+            let vs = if c.moves() {
+                c.velocity_at(x)
+            } else {
+                Vec3::zeros()
+            };
+            let u = *v - vs;
+            let un = u.dot(&n);
+            if un < 0.0 {
+                let mut ut = u - n * un;
+                let st = ut.norm();
+                ut = if st <= mu * -un {
                     Vec3::zeros()
                 } else {
-                    vt * (1.0 - mu * dvn / st)
+                    ut * (1.0 + mu * un / st)
                 };
-                *v = vt;
+                let before = *v;
+                *v = vs + ut;
+                if let Some(r) = reactions.as_deref_mut() {
+                    let j = (*v - before) * masses[i];
+                    r[ci].impulse -= j;
+                    r[ci].angular_impulse -= (*x - c.translation).cross(&j);
+                }
             }
         }
     }
     contacts
+}
+
+impl Collider {
+    /// Whether `p` was outside the shape where it stood at the step's start.
+    fn was_outside(&self, p: &Vec3) -> bool {
+        let local = self.previous_pose.inverse_transform_point(to_parry(p));
+        !self.parry.contains_local_point(local)
+    }
+
+    /// Signed distance and normal of a particle at `p` from a collider that may have moved over
+    /// it during the step: a point the shape swept over (outside where it was, inside where it
+    /// is) belongs to the face that swept it, not to the nearest one (which, for a thin or fast
+    /// collider, is the far face: it would push the cloth through).
+    pub fn moving_distance(&self, p: &Vec3) -> (f64, Vec3) {
+        let (d, n) = self.signed_distance(p);
+        if d >= 0.0 || !self.moves() || !self.was_outside(p) {
+            return (d, n);
+        }
+        match self.first_hit(p, p) {
+            Some((entry, normal)) => ((p - entry).dot(&normal), normal),
+            None => (d, n),
+        }
+    }
+
+    /// Where a particle moving `from → to` crossed the shape during the step although it ended
+    /// outside (it went through a thin part), with the normal of the face it crossed.
+    fn crossed(&self, from: &Vec3, to: &Vec3, distance: f64) -> Option<(Vec3, Vec3)> {
+        // The path (in the shape's frame) cannot reach the shape if it is shorter than the
+        // distance from its end to the surface.
+        let a = self.previous_pose.inverse_transform_point(to_parry(from));
+        let b = self.pose.inverse_transform_point(to_parry(to));
+        if ((b - a).length() as f64) < distance || !self.was_outside(from) {
+            return None;
+        }
+        self.first_hit(from, to)
+    }
+
+    /// Whether the path `from → to` can come within `margin` of the shape (bounding boxes).
+    fn may_cross(&self, from: &Vec3, to: &Vec3, margin: f64) -> bool {
+        let m = margin as f32;
+        let (lo, hi) = (self.aabb.mins, self.aabb.maxs);
+        (0..3).all(|k| {
+            let (a, b) = (from[k] as f32, to[k] as f32);
+            a.max(b) >= lo[k] - m && a.min(b) <= hi[k] + m
+        })
+    }
 }
 
 #[cfg(test)]
@@ -284,7 +444,17 @@ mod tests {
         let previous = [Vec3::new(0.0, 0.05, 0.0)];
         let mut x = vec![Vec3::new(0.0, -0.0024, 0.0)];
         let mut v = vec![Vec3::new(0.0, -20.0, 0.0)];
-        resolve_contacts(&[plate], &previous, &mut x, &mut v, &[false], 0.001, 0.3);
+        resolve_contacts(
+            &[plate],
+            &previous,
+            &mut x,
+            &mut v,
+            &[false],
+            &[1.0],
+            0.001,
+            0.3,
+            None,
+        );
         assert!((x[0].y - 0.0035).abs() < 1e-6, "{:?}", x[0]);
         assert!(v[0].y.abs() < 1e-9);
     }
@@ -322,8 +492,10 @@ mod tests {
                 &mut x,
                 &mut v,
                 &[false],
+                &[1.0],
                 0.002,
-                0.5
+                0.5,
+                None,
             ),
             1
         );

@@ -3,9 +3,10 @@
 //! friction bounded by the penalty's normal force. Impacts that get through a whole substep are
 //! caught afterwards by `collider::resolve_contacts` (continuous, inelastic).
 //!
-//! Per particle in contact (depth δ = gap − d > 0, outward normal n, mass m):
-//!   f_n = k δ n − c (n·v) n,   k = m ω²,   c = 2 m ω   (ω = `CONTACT_FREQUENCY`),
-//!   f_t = −μ k δ v_t / max(|v_t|, `STICK_SPEED`).
+//! Per particle in contact (depth δ = gap − d > 0, outward normal n, mass m, velocity u relative
+//! to the collider's surface, which moves for keyframed colliders and rigid bodies):
+//!   f_n = k δ n − c (n·u) n,   k = m ω²,   c = 2 m ω   (ω = `CONTACT_FREQUENCY`),
+//!   f_t = −μ k δ u_t / max(|u_t|, `STICK_SPEED`).
 //! k scales with the particle's mass, so the contact sags the same (g/ω² = 2.5 µm under gravity)
 //! at every resolution, and a cloth resting on a surface feels its weight carried exactly.
 
@@ -29,11 +30,14 @@ pub struct Contacts {
     /// Depth into the gap, m (> 0).
     pub depth: Vec<f64>,
     pub friction: Vec<f64>,
+    /// Index of the collider touched, and its surface's velocity there (m/s).
+    pub collider: Vec<u32>,
+    pub surface_velocity: Vec<Vec3>,
     pub edges: EdgeContacts,
     /// Scratch per particle for the collider at hand: signed distance (∞ when far) and normal.
     distance: Vec<f64>,
     distance_normal: Vec<Vec3>,
-    best: Vec<(f64, Vec3, f64)>,
+    best: Vec<(f64, Vec3, f64, u32)>,
 }
 
 /// Contacts at a point inside an edge: stretch spring `spring`, at `t` from its end a to b.
@@ -44,6 +48,8 @@ pub struct EdgeContacts {
     pub normal: Vec<Vec3>,
     pub depth: Vec<f64>,
     pub friction: Vec<f64>,
+    pub collider: Vec<u32>,
+    pub surface_velocity: Vec<Vec3>,
 }
 
 impl EdgeContacts {
@@ -61,6 +67,8 @@ impl EdgeContacts {
         self.normal.clear();
         self.depth.clear();
         self.friction.clear();
+        self.collider.clear();
+        self.surface_velocity.clear();
     }
 }
 
@@ -99,6 +107,8 @@ impl Contacts {
         self.normal.clear();
         self.depth.clear();
         self.friction.clear();
+        self.collider.clear();
+        self.surface_velocity.clear();
         self.edges.clear();
         if colliders.is_empty() {
             return;
@@ -107,12 +117,12 @@ impl Contacts {
         self.distance.resize(n, f64::INFINITY);
         self.distance_normal.resize(n, Vec3::zeros());
         self.best.clear();
-        self.best.resize(n, (0.0, Vec3::zeros(), 0.0));
+        self.best.resize(n, (0.0, Vec3::zeros(), 0.0, 0));
         let material = &model.material;
         let springs = &model.stretch;
         // An edge stretched by half still reaches this far from its ends.
         let longest = model.longest_edge * 1.5;
-        for c in colliders {
+        for (ci, c) in colliders.iter().enumerate() {
             let gap = material.thickness + c.thickness;
             let mu = c.friction.unwrap_or(material.friction);
             let mut near_any = false;
@@ -121,12 +131,12 @@ impl Contacts {
                 if model.pinned[i] || !c.may_touch(p, gap + longest) {
                     continue;
                 }
-                let (d, nrm) = c.signed_distance(p);
+                let (d, nrm) = c.moving_distance(p);
                 self.distance[i] = d;
                 self.distance_normal[i] = nrm;
                 near_any = true;
                 if gap - d > self.best[i].0 {
-                    self.best[i] = (gap - d, nrm, mu);
+                    self.best[i] = (gap - d, nrm, mu, ci as u32);
                 }
             }
             if !near_any {
@@ -163,16 +173,106 @@ impl Contacts {
                     self.edges.normal.push(nrm);
                     self.edges.depth.push(gap - d);
                     self.edges.friction.push(mu);
+                    self.edges.collider.push(ci as u32);
+                    let p = x[a].lerp(&x[b], t);
+                    self.edges.surface_velocity.push(if c.moves() {
+                        c.velocity_at(&p)
+                    } else {
+                        Vec3::zeros()
+                    });
                 }
             }
         }
-        for (i, &(depth, nrm, mu)) in self.best.iter().enumerate() {
+        for (i, &(depth, nrm, mu, ci)) in self.best.iter().enumerate() {
             if depth > 0.0 {
                 self.particle.push(i as u32);
                 self.normal.push(nrm);
                 self.depth.push(depth);
                 self.friction.push(mu);
+                self.collider.push(ci);
+                let c = &colliders[ci as usize];
+                self.surface_velocity.push(if c.moves() {
+                    c.velocity_at(&x[i])
+                } else {
+                    Vec3::zeros()
+                });
             }
+        }
+    }
+
+    /// The impulses these contacts gave the cloth over a substep of `h` from (`x0`, `v0`) to
+    /// (`x1`, `v1`), by the contact law at the step's end (the law the implicit solver
+    /// linearises, exactly: it is linear in x₁ and v₁; depths are against the collider where it
+    /// is at the step's end), added with the opposite sign to each collider's `reactions`
+    /// (impulse, and angular impulse about the collider's origin).
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_reactions(
+        &self,
+        model: &ClothModel,
+        colliders: &[Collider],
+        x0: &[Vec3],
+        v0: &[Vec3],
+        x1: &[Vec3],
+        v1: &[Vec3],
+        h: f64,
+        reactions: &mut [Reaction],
+    ) {
+        let mut push = |ci: u32,
+                        p: Vec3,
+                        m: f64,
+                        depth: f64,
+                        n: &Vec3,
+                        mu: f64,
+                        dx: Vec3,
+                        u: Vec3,
+                        u0: Vec3| {
+            let (k, c, fnorm) = coefficients(m, depth);
+            let un = n.dot(&u);
+            let normal = k * (depth - n.dot(&dx)) - c * un;
+            let ut = u - n * un;
+            let ut0 = u0 - n * n.dot(&u0);
+            let ct = mu * fnorm / ut0.norm().max(STICK_SPEED);
+            let j = (n * normal - ut * ct) * h;
+            let r = &mut reactions[ci as usize];
+            let arm = p - colliders[ci as usize].translation();
+            r.impulse -= j;
+            r.angular_impulse -= arm.cross(&j);
+        };
+        for j in 0..self.len() {
+            let i = self.particle[j] as usize;
+            let vs = self.surface_velocity[j];
+            push(
+                self.collider[j],
+                x1[i],
+                model.lumped_mass[i],
+                self.depth[j],
+                &self.normal[j],
+                self.friction[j],
+                x1[i] - x0[i],
+                v1[i] - vs,
+                v0[i] - vs,
+            );
+        }
+        let e = &self.edges;
+        for j in 0..e.len() {
+            let s = e.spring[j] as usize;
+            let (a, b) = (model.stretch.a[s] as usize, model.stretch.b[s] as usize);
+            let t = e.t[j];
+            let m = (1.0 - t) * model.lumped_mass[a] + t * model.lumped_mass[b];
+            let vs = e.surface_velocity[j];
+            let (p0, p1) = (x0[a].lerp(&x0[b], t), x1[a].lerp(&x1[b], t));
+            let (vp0, vp) = (v0[a].lerp(&v0[b], t), v1[a].lerp(&v1[b], t));
+            push(
+                e.collider[j],
+                p1,
+                m,
+                e.depth[j],
+                &e.normal[j],
+                e.friction[j],
+                p1 - p0,
+                vp - vs,
+                vp0 - vs,
+            );
         }
     }
 
@@ -186,6 +286,7 @@ impl Contacts {
     /// step `h`: the penalty push (never a pull) and friction, limited to what stops the
     /// tangential motion within the step rather than reversing it.
     pub fn add_forces(&self, model: &ClothModel, v: &[Vec3], h: f64, f: &mut [Vec3]) {
+        // `v` relative to the collider's surface.
         let force = |m: f64, depth: f64, n: &Vec3, mu: f64, v: &Vec3| {
             let (_, c, fnorm) = coefficients(m, depth);
             let push = (fnorm - c * n.dot(v)).max(0.0);
@@ -205,7 +306,7 @@ impl Contacts {
                 self.depth[j],
                 &self.normal[j],
                 self.friction[j],
-                &v[i],
+                &(v[i] - self.surface_velocity[j]),
             );
         }
         let e = &self.edges;
@@ -214,12 +315,20 @@ impl Contacts {
             let (a, b) = (model.stretch.a[s] as usize, model.stretch.b[s] as usize);
             let t = e.t[j];
             let m = (1.0 - t) * model.lumped_mass[a] + t * model.lumped_mass[b];
-            let vp = v[a] * (1.0 - t) + v[b] * t;
+            let vp = v[a] * (1.0 - t) + v[b] * t - e.surface_velocity[j];
             let fp = force(m, e.depth[j], &e.normal[j], e.friction[j], &vp);
             f[a] += fp * (1.0 - t);
             f[b] += fp * t;
         }
     }
+}
+
+/// What the cloth pushed onto one collider over a substep: impulse (N·s) and angular impulse
+/// about the collider's origin (N·m·s).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Reaction {
+    pub impulse: Vec3,
+    pub angular_impulse: Vec3,
 }
 
 /// Spring stiffness k, damping c and normal force k δ of a contact of depth δ carrying mass `m`.

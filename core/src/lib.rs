@@ -2,6 +2,7 @@
 //! contact. The model is built once (`ClothModel`), the state (`ClothState`) is what a solver
 //! advances, and a `World` steps cloths against colliders frame by frame.
 
+pub mod bodies;
 pub mod collider;
 pub mod contact;
 pub mod elements;
@@ -16,7 +17,8 @@ pub mod sparse;
 pub mod state;
 pub mod world;
 
-pub use collider::{Collider, ColliderShape};
+pub use bodies::{Bodies, BodyDesc};
+pub use collider::{Collider, ColliderShape, Key, Track};
 pub use material::Material;
 pub use mesh::{MeshIssue, TriMesh};
 pub use model::{BendingModel, ClothModel, ModelError};

@@ -1,9 +1,13 @@
 //! The world: cloths, colliders and gravity, stepped frame by frame with stability checks.
 
+use std::sync::Mutex;
+
+use crate::bodies::{Bodies, BodyDesc};
 use crate::collider::Collider;
+use crate::contact::Reaction;
 use crate::metrics;
 use crate::model::ClothModel;
-use crate::solver::{Air, Environment, Method, Solver, SolverSettings, StepStats};
+use crate::solver::{Air, Coupling, Environment, Method, Solver, SolverSettings, StepStats};
 use crate::state::ClothState;
 use crate::Vec3;
 
@@ -50,6 +54,10 @@ pub struct FrameStats {
     pub work: StepStats,
     pub max_strain: f64,
     pub max_speed: f64,
+    /// rapier steps of the rigid bodies (0 in a scene without bodies: their code never runs).
+    pub rigid_body_steps: usize,
+    /// Collider moves of keyframed colliders and bodies (0 where everything stands still).
+    pub collider_moves: usize,
 }
 
 pub struct World {
@@ -59,8 +67,13 @@ pub struct World {
     pub air: Air,
     pub settings: SolverSettings,
     pub limits: StabilityLimits,
-    /// Frames stepped so far.
+    /// Frames stepped so far, and the simulated time, s.
     pub frame: usize,
+    pub time: f64,
+    /// Rigid bodies, coupled both ways; `None` in a scene without them.
+    pub bodies: Option<Bodies>,
+    reactions: Mutex<Vec<Reaction>>,
+    start_velocities: Vec<Vec3>,
 }
 
 impl World {
@@ -73,7 +86,38 @@ impl World {
             settings,
             limits: StabilityLimits::default(),
             frame: 0,
+            time: 0.0,
+            bodies: None,
+            reactions: Mutex::new(Vec::new()),
+            start_velocities: Vec::new(),
         }
+    }
+
+    /// Adds rigid bodies (a rapier world is built only if there are any); each gets a collider
+    /// the cloth touches.
+    pub fn add_bodies(&mut self, bodies: &[BodyDesc]) {
+        if bodies.is_empty() {
+            return;
+        }
+        self.bodies = Some(Bodies::new(self.gravity, bodies, &mut self.colliders));
+    }
+
+    /// Moves keyframed colliders to time `t1` and bodies' colliders to where they will be after
+    /// `h`; returns how many moved.
+    fn move_colliders(&mut self, t1: f64, h: f64) -> usize {
+        let mut moved = 0;
+        for c in &mut self.colliders {
+            if let Some(track) = &c.track {
+                let (x, r) = track.pose_at(t1);
+                c.move_to(x, r, h);
+                moved += 1;
+            }
+        }
+        if let Some(b) = &self.bodies {
+            b.predict(&mut self.colliders, h);
+            moved += b.len();
+        }
+        moved
     }
 
     pub fn add_cloth(&mut self, name: impl Into<String>, model: ClothModel) {
@@ -92,17 +136,62 @@ impl World {
     pub fn step_frame(&mut self, frame_time: f64) -> Result<FrameStats, Unstable> {
         let substeps = self.settings.substeps.max(1);
         let h = frame_time / substeps as f64;
-        let env = Environment {
-            gravity: self.gravity,
-            colliders: &self.colliders,
-            air: self.air,
-        };
         let mut stats = FrameStats::default();
         self.frame += 1;
-        for cloth in &mut self.cloths {
-            for _ in 0..substeps {
-                stats.work += cloth.solver.step(&cloth.model, &mut cloth.state, &env, h);
+        let moving = self.bodies.is_some() || self.colliders.iter().any(|c| c.track.is_some());
+        if !moving {
+            // Everything stands still: each cloth steps its substeps on its own.
+            let env = Environment {
+                gravity: self.gravity,
+                colliders: &self.colliders,
+                air: self.air,
+                coupling: None,
+            };
+            for cloth in &mut self.cloths {
+                for _ in 0..substeps {
+                    stats.work += cloth.solver.step(&cloth.model, &mut cloth.state, &env, h);
+                }
             }
+            self.time += frame_time;
+        } else {
+            // Substep by substep: colliders move, cloths step against them, bodies take the
+            // cloths' contact impulses and step.
+            let coupled = self.bodies.is_some();
+            for s in 0..substeps {
+                let t1 = self.time + frame_time * (s + 1) as f64 / substeps as f64;
+                stats.collider_moves += self.move_colliders(t1, h);
+                {
+                    let mut r = self.reactions.lock().unwrap();
+                    r.clear();
+                    r.resize(self.colliders.len(), Reaction::default());
+                }
+                for cloth in &mut self.cloths {
+                    if coupled {
+                        self.start_velocities.clear();
+                        self.start_velocities
+                            .extend_from_slice(&cloth.state.velocities);
+                    }
+                    let env = Environment {
+                        gravity: self.gravity,
+                        colliders: &self.colliders,
+                        air: self.air,
+                        coupling: coupled.then(|| Coupling {
+                            start_velocities: &self.start_velocities,
+                            reactions: &self.reactions,
+                            h,
+                        }),
+                    };
+                    stats.work += cloth.solver.step(&cloth.model, &mut cloth.state, &env, h);
+                }
+                if let Some(b) = &mut self.bodies {
+                    let r = self.reactions.lock().unwrap();
+                    b.step(&self.colliders, &r, h);
+                    stats.rigid_body_steps += 1;
+                }
+            }
+            self.time += frame_time;
+        }
+        for cloth in &mut self.cloths {
             let (strain, spring) = metrics::max_edge_strain(&cloth.model, &cloth.state.positions);
             let speed = cloth.state.max_speed();
             stats.max_strain = stats.max_strain.max(strain);

@@ -348,17 +348,21 @@ impl Solver for ImplicitEuler {
                 let nn = nrm * nrm.transpose();
                 let d = self.pattern.diagonal[i] as usize;
                 self.values[d] += nn * (0.5 * h * h * k + h * c);
+                // Damping and friction act on the velocity relative to the surface (v_s).
+                let vs = self.contacts.surface_velocity[j];
                 let normal_rhs = if first {
-                    fnorm - (h * k + c) * nrm.dot(&v0[i])
+                    fnorm - (h * k + c) * nrm.dot(&v0[i]) + c * nrm.dot(&vs)
                 } else {
-                    fnorm - k * nrm.dot(&(self.x1[i] - x0[i])) - c * nrm.dot(&self.velocity[i])
+                    fnorm
+                        - k * nrm.dot(&(self.x1[i] - x0[i]))
+                        - c * nrm.dot(&(self.velocity[i] - vs))
                 };
                 self.rhs[i] += nrm * (h * normal_rhs);
                 let tangent = Block::identity() - nn;
-                let vt0 = (tangent * v0[i]).norm();
+                let vt0 = (tangent * (v0[i] - vs)).norm();
                 let ct = self.contacts.friction[j] * fnorm / vt0.max(STICK_SPEED);
                 self.values[d] += tangent * (h * ct);
-                self.rhs[i] -= tangent * self.velocity[i] * (h * ct);
+                self.rhs[i] -= tangent * (self.velocity[i] - vs) * (h * ct);
             }
             // Bending hysteresis: a friction moment M = HB l opposing each fold's rate θ̇ = Σ gᵢ·vᵢ,
             // regularised like contact friction: f = −c g (g·v), c = M / max(|θ̇₀|, θ̇_stick).
@@ -394,9 +398,10 @@ impl Solver for ImplicitEuler {
                 let nrm = edges.normal[j];
                 let nn = nrm * nrm.transpose();
                 let tangent = Block::identity() - nn;
-                let (vp0, vp) = (point(v0), point(&self.velocity));
+                let vs = edges.surface_velocity[j];
+                let (vp0, vp) = (point(v0) - vs, point(&self.velocity) - vs);
                 let normal_rhs = if first {
-                    fnorm - (h * k + c) * nrm.dot(&vp0)
+                    fnorm - h * k * nrm.dot(&(vp0 + vs)) - c * nrm.dot(&vp0)
                 } else {
                     fnorm - k * nrm.dot(&(point(&self.x1) - point(x0))) - c * nrm.dot(&vp)
                 };

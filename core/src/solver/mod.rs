@@ -25,6 +25,16 @@ pub struct Environment<'a> {
     pub gravity: Vec3,
     pub colliders: &'a [Collider],
     pub air: Air,
+    /// Set where rigid bodies take the cloth's contact impulses (two-way coupling).
+    pub coupling: Option<Coupling<'a>>,
+}
+
+/// Where a substep reports what its contacts pushed onto the colliders.
+pub struct Coupling<'a> {
+    /// The cloth's velocities at the substep's start.
+    pub start_velocities: &'a [Vec3],
+    pub reactions: &'a std::sync::Mutex<Vec<crate::contact::Reaction>>,
+    pub h: f64,
 }
 
 /// Still air: each particle feels the pressure drag of its share of the cloth moving through it,
@@ -105,14 +115,30 @@ pub(crate) fn finish_substep(
     newton_iterations: usize,
     linear_iterations: usize,
 ) -> StepStats {
+    let mut reactions = env.coupling.as_ref().map(|c| {
+        let mut r = c.reactions.lock().unwrap();
+        contacts.add_reactions(
+            model,
+            env.colliders,
+            previous,
+            c.start_velocities,
+            &state.positions,
+            &state.velocities,
+            c.h,
+            &mut r,
+        );
+        r
+    });
     let impacts = crate::collider::resolve_contacts(
         env.colliders,
         previous,
         &mut state.positions,
         &mut state.velocities,
         &model.pinned,
+        &model.lumped_mass,
         model.material.thickness,
         model.material.friction,
+        reactions.as_deref_mut().map(|r| r.as_mut_slice()),
     );
     StepStats {
         substeps: 1,

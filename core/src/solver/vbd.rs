@@ -211,6 +211,7 @@ impl VertexBlockDescent {
                 &self.contacts.normal[j],
                 self.contacts.friction[j],
                 &(x[i] - x0[i]),
+                &(self.contacts.surface_velocity[j] * h),
                 h,
             );
             f += df;
@@ -222,17 +223,20 @@ impl VertexBlockDescent {
 
 /// Contact of depth δ₀ (at x₀) for a point of mass `m` displaced by `u` in the substep: the
 /// penalty spring along n (one-sided), its damping, and lagged friction f_t = −μ k δ₀ u_t / max(|u_t|, h v_stick).
-fn contact_at(m: f64, depth: f64, n: &Vec3, mu: f64, u: &Vec3, h: f64) -> (Vec3, Block) {
+/// `us` is the surface's own displacement over the substep (v_s h): damping and friction act on
+/// the displacement relative to it.
+fn contact_at(m: f64, depth: f64, n: &Vec3, mu: f64, u: &Vec3, us: &Vec3, h: f64) -> (Vec3, Block) {
     let (k, c, fnorm) = contact::coefficients(m, depth);
     let nn = n * n.transpose();
     let un = n.dot(u);
+    let rel = u - us;
     let mut f = Vec3::zeros();
     let mut hess = Block::zeros();
     if depth - un > 0.0 {
-        f += n * (k * (depth - un) - c / h * un);
+        f += n * (k * (depth - un) - c / h * n.dot(&rel));
         hess += nn * (k + c / h);
     }
-    let ut = u - n * un;
+    let ut = rel - n * n.dot(&rel);
     let ct = mu * fnorm / ut.norm().max(STICK_SPEED * h);
     f -= ut * ct;
     hess += (Block::identity() - nn) * ct;
@@ -366,7 +370,8 @@ impl VertexBlockDescent {
             let m = w[0] * model.lumped_mass[ends[0]] + w[1] * model.lumped_mass[ends[1]];
             let u = (x[ends[0]] - self.previous[ends[0]]) * w[0]
                 + (x[ends[1]] - self.previous[ends[1]]) * w[1];
-            let (f, hess) = contact_at(m, e.depth[j], &e.normal[j], e.friction[j], &u, h);
+            let us = e.surface_velocity[j] * h;
+            let (f, hess) = contact_at(m, e.depth[j], &e.normal[j], e.friction[j], &u, &us, h);
             for k in 0..2 {
                 self.extra_force[ends[k]] += f * w[k];
                 self.extra_hessian[ends[k]] += hess * (w[k] * w[k]);

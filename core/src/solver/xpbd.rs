@@ -216,7 +216,7 @@ impl Solver for Xpbd {
         for j in 0..self.contacts.len() {
             let i = self.contacts.particle[j] as usize;
             let nrm = self.contacts.normal[j];
-            let u = x[i] - x0[i];
+            let u = x[i] - x0[i] - self.contacts.surface_velocity[j] * h;
             let ut = u - nrm * nrm.dot(&u);
             let (slip, limit) = (
                 ut.norm(),

@@ -1,0 +1,225 @@
+//! Contact with moving colliders and rigid bodies: momentum exchanged both ways, no tunnelling,
+//! friction on a slope, and scenes without bodies or moving colliders not running that code.
+
+use weft::{bake, demo};
+use weft_core::{forces, Vec3};
+
+/// In `hammock`, what the ball loses to the cloth is what the cloth gains: over the first impact,
+/// the ball's momentum change less gravity's impulse equals minus (the cloth's momentum change
+/// less gravity's and the pins' impulses), within 2 %. The ball stays above the cloth.
+#[test]
+fn hammock_exchanges_momentum_and_holds_the_ball() {
+    let (mut scene, mesh) = demo::hammock(12).unwrap();
+    scene.air = weft_core::Air::vacuum();
+    scene.cloths[0].material.bending_hysteresis = Some(0.0);
+    let loaded = scene.build(vec![mesh]).unwrap();
+    let mut world = bake::world(&loaded);
+    // One substep per call, so the pins' impulse can be summed substep by substep.
+    let h = 1.0 / (25.0 * 16.0);
+    world.settings.substeps = 1;
+    let g = world.gravity;
+    let model = world.cloths[0].model.clone();
+    let free_mass: f64 = (0..model.particle_count())
+        .filter(|&i| !model.pinned[i])
+        .map(|i| model.lumped_mass[i])
+        .sum();
+    let momentum =
+        |v: &[Vec3]| -> Vec3 { v.iter().zip(&model.lumped_mass).map(|(v, m)| v * *m).sum() };
+    let ball_mass = world.bodies.as_ref().unwrap().mass(0);
+    let (mut pins, mut t) = (Vec3::zeros(), 0.0);
+    let p0 = momentum(&world.cloths[0].state.velocities);
+    let b0 = world.bodies.as_ref().unwrap().velocity(0).0 * ball_mass;
+    let mut f = vec![Vec3::zeros(); model.particle_count()];
+    let mut lowest_gap = f64::INFINITY;
+    // 0.6 s: the ball falls 0.3 s, then the cloth stops it and throws it back up.
+    for _ in 0..240 {
+        world.step_frame(h).unwrap();
+        t += h;
+        let s = &world.cloths[0].state;
+        f.iter_mut().for_each(|f| *f = Vec3::zeros());
+        forces::elastic(&model, &s.positions, &s.velocities, &mut f);
+        for i in 0..model.particle_count() {
+            if model.pinned[i] {
+                // What the pinned particles pull on the free ones: minus the internal forces on them.
+                pins -= f[i] * h;
+            }
+        }
+        let (ball, _) = world.bodies.as_ref().unwrap().pose(0);
+        for x in &s.positions {
+            let r = ((x.x - ball.x).powi(2) + (x.z - ball.z).powi(2)).sqrt();
+            if r < 0.05 {
+                lowest_gap = lowest_gap.min(ball.y - x.y);
+            }
+        }
+    }
+    let cloth_gain = momentum(&world.cloths[0].state.velocities) - p0 - g * (free_mass * t) - pins;
+    let ball_gain =
+        world.bodies.as_ref().unwrap().velocity(0).0 * ball_mass - b0 - g * (ball_mass * t);
+    let scale = ball_mass * 9.81 * 0.3;
+    assert!(
+        ball_gain.y > 0.5 * scale,
+        "the cloth must have stopped the ball: {ball_gain:?}"
+    );
+    let error = (ball_gain + cloth_gain).norm() / ball_gain.norm();
+    assert!(
+        error < 0.02,
+        "ball {ball_gain:?} vs cloth {cloth_gain:?}: {:.2} %",
+        error * 100.0
+    );
+    // The ball's centre stayed above the cloth under it by about its radius.
+    assert!(lowest_gap > 0.12, "{lowest_gap}");
+}
+
+/// A scene without bodies or moving colliders never steps rapier or moves a collider.
+#[test]
+fn still_scenes_do_not_run_the_coupling() {
+    let loaded = demo::load("tablecloth", 6).unwrap();
+    let mut world = bake::world(&loaded);
+    let stats = world.step_frame(0.04).unwrap();
+    assert_eq!((stats.rigid_body_steps, stats.collider_moves), (0, 0));
+    assert!(world.bodies.is_none());
+    let loaded = demo::load("drop-on-box", 6).unwrap();
+    let mut world = bake::world(&loaded);
+    let stats = world.step_frame(0.04).unwrap();
+    assert_eq!(stats.rigid_body_steps, 16);
+}
+
+/// `paddle`: a thin keyframed paddle sweeps through a hanging sheet at 11.7 m/s (47 mm a
+/// substep, more than twice its thickness). No particle is ever inside it, none crosses its face
+/// from front to back (cloth may only go round its edges), and it carries the cloth.
+#[test]
+fn a_fast_paddle_does_not_tunnel_through_the_sheet() {
+    let loaded = demo::load("paddle", 16).unwrap();
+    let mut world = bake::world(&loaded);
+    world.settings.substeps = 1;
+    let n = world.cloths[0].state.positions.len();
+    // Where each particle is in the paddle's frame: its height off the face plane, and whether
+    // it is within the face's outline.
+    let side = |world: &weft_core::World, i: usize| {
+        let p = &world.colliders[0];
+        let l = world.cloths[0].state.positions[i] - p.translation();
+        (l.z, l.x.abs() < 0.15 && l.y.abs() < 0.15)
+    };
+    let mut before: Vec<(f64, bool)> = (0..n).map(|i| side(&world, i)).collect();
+    let (mut moves, mut carried) = (0, 0);
+    // To 0.28 s (the sweep ends at 0.26 s), substep by substep.
+    for _ in 0..7 * 16 {
+        let stats = world.step_frame(0.04 / 16.0).unwrap();
+        moves += stats.collider_moves;
+        for (i, was) in before.iter_mut().enumerate() {
+            let now = side(&world, i);
+            assert!(
+                world.colliders[0]
+                    .signed_distance(&world.cloths[0].state.positions[i])
+                    .0
+                    > -1e-6,
+                "particle {i} inside the paddle"
+            );
+            assert!(
+                !(was.0 > 0.0 && now.0 < 0.0 && was.1 && now.1),
+                "particle {i} went through the paddle's face: {was:?} → {now:?}"
+            );
+            *was = now;
+        }
+    }
+    for b in &before {
+        if b.1 && b.0 > 0.0 && b.0 < 0.05 {
+            carried += 1;
+        }
+    }
+    assert_eq!(moves, 7 * 16);
+    assert!((world.colliders[0].translation().z - 0.3).abs() < 1e-9);
+    assert!(
+        carried > 4,
+        "the paddle carried the cloth ({carried} particles on its face)"
+    );
+}
+
+/// A sheet dropped at 20 m/s onto a 5 mm plate (50 mm a substep, ten times the plate) ends on it.
+#[test]
+fn a_fast_drop_onto_a_thin_plate_ends_on_top() {
+    let mesh = weft_core::mesh::grid(0.3, 8, 0.05);
+    let model = weft_core::ClothModel::new(
+        &mesh,
+        &weft_core::Material::cotton(),
+        &[],
+        Default::default(),
+    )
+    .unwrap();
+    let plate = weft_core::Collider::new(
+        "plate",
+        weft_core::ColliderShape::Box {
+            half_extents: Vec3::new(0.5, 0.0025, 0.5),
+        },
+        Vec3::zeros(),
+        Vec3::zeros(),
+    );
+    let mut world =
+        weft_core::World::new(Vec3::new(0.0, -9.81, 0.0), vec![plate], Default::default());
+    world.add_cloth("sheet", model);
+    for v in &mut world.cloths[0].state.velocities {
+        *v = Vec3::new(0.0, -20.0, 0.0);
+    }
+    for _ in 0..10 {
+        world.step_frame(0.04).unwrap();
+    }
+    for x in &world.cloths[0].state.positions {
+        assert!(
+            x.y > 0.0025 - 1e-6,
+            "a particle went through the plate: {x:?}"
+        );
+    }
+}
+
+/// A cloth patch on a plane tilted by θ: with friction above tan θ it stays; below, it slides
+/// with a = g (sin θ − μ cos θ), within 5 %.
+#[test]
+fn friction_on_a_tilted_plane() {
+    let slide = |theta_deg: f64, mu: f64| -> (f64, f64) {
+        let theta = theta_deg.to_radians();
+        let (s, c) = theta.sin_cos();
+        let normal = Vec3::new(-s, c, 0.0);
+        let downhill = -Vec3::new(c, s, 0.0);
+        let material = weft_core::Material::cotton();
+        let gap = material.thickness;
+        let mesh = weft_core::mesh::sheet(6, 6, |u, v| {
+            let (a, b) = (u * 0.2 - 0.1, v * 0.2 - 0.1);
+            Vec3::new(c, s, 0.0) * a + Vec3::z() * b + normal * gap
+        });
+        let model = weft_core::ClothModel::new(&mesh, &material, &[], Default::default()).unwrap();
+        let plane = weft_core::Collider::new(
+            "slope",
+            weft_core::ColliderShape::Plane { normal },
+            Vec3::zeros(),
+            Vec3::zeros(),
+        )
+        .with_friction(mu);
+        let mut world =
+            weft_core::World::new(Vec3::new(0.0, -9.81, 0.0), vec![plane], Default::default());
+        world.air = weft_core::Air::vacuum();
+        world.add_cloth("patch", model);
+        let centre = |w: &weft_core::World| {
+            let c = &w.cloths[0];
+            c.state.centre_of_mass(&c.model).dot(&downhill)
+        };
+        let start = centre(&world);
+        let mut at = Vec::new();
+        for frame in 1..=25 {
+            world.step_frame(0.04).unwrap();
+            if frame == 12 || frame == 25 {
+                at.push((frame as f64 * 0.04, centre(&world) - start));
+            }
+        }
+        // s = ½ a t² from rest: the acceleration from the motion between 0.48 s and 1 s.
+        let a = 2.0 * (at[1].1 - at[0].1) / (at[1].0.powi(2) - at[0].0.powi(2));
+        (at[1].1, a)
+    };
+    let (moved, _) = slide(20.0, 0.5);
+    assert!(moved.abs() < 1e-3, "μ = 0.5 > tan 20°: moved {moved} m");
+    let (_, a) = slide(30.0, 0.3);
+    let expected = 9.81 * (30f64.to_radians().sin() - 0.3 * 30f64.to_radians().cos());
+    assert!(
+        (a - expected).abs() < 0.05 * expected,
+        "a = {a:.4} m/s², expected {expected:.4}"
+    );
+}
