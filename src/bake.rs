@@ -22,8 +22,11 @@ pub fn world(loaded: &LoadedScene) -> World {
         s.solver.clone(),
     );
     world.air = s.air;
-    for c in &loaded.cloths {
+    for (c, spec) in loaded.cloths.iter().zip(&s.cloths) {
         world.add_cloth(&c.name, c.model.clone());
+        if spec.self_collision {
+            world.cloths.last_mut().unwrap().self_collision = Some(Default::default());
+        }
     }
     world.add_bodies(&loaded.bodies);
     world

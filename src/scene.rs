@@ -161,6 +161,9 @@ pub struct ClothSpec {
     /// Vertex groups (by name) or vertex indices (in the file's order, from 0) held fixed.
     #[serde(default)]
     pub pin: Vec<Pin>,
+    /// Keep the cloth from passing through itself (costs a spatial hash a substep).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub self_collision: bool,
 }
 
 fn default_preset() -> String {

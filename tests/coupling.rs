@@ -223,3 +223,73 @@ fn friction_on_a_tilted_plane() {
         "a = {a:.4} m/s², expected {expected:.4}"
     );
 }
+
+/// A sheet folded onto itself (its upper half 6 cm above the lower, joined by the fold) falls onto
+/// the floor: with self-collision the upper half comes to rest on the lower, a thickness above
+/// it; without, it falls through it to the floor.
+#[test]
+fn self_collision_keeps_a_folded_sheet_from_passing_through_itself() {
+    let run = |self_collision: bool| -> (f64, usize) {
+        let material = weft_core::Material::cotton();
+        let (l, r, y0) = (0.3, 0.03, material.thickness * 1.5);
+        let total = 2.0 * l + std::f64::consts::PI * r;
+        let mesh = weft_core::mesh::sheet(48, 8, |u, v| {
+            let s = u * total;
+            let z = 0.3 * v;
+            if s <= l {
+                Vec3::new(s, y0, z)
+            } else if s <= l + std::f64::consts::PI * r {
+                let a = (s - l) / r;
+                Vec3::new(l + r * a.sin(), y0 + r - r * a.cos(), z)
+            } else {
+                Vec3::new(l - (s - l - std::f64::consts::PI * r), y0 + 2.0 * r, z)
+            }
+        });
+        let model = weft_core::ClothModel::new(&mesh, &material, &[], Default::default()).unwrap();
+        let floor = weft_core::Collider::new(
+            "floor",
+            weft_core::ColliderShape::Plane { normal: Vec3::y() },
+            Vec3::zeros(),
+            Vec3::zeros(),
+        );
+        let mut world =
+            weft_core::World::new(Vec3::new(0.0, -9.81, 0.0), vec![floor], Default::default());
+        world.add_cloth("folded", model);
+        if self_collision {
+            world.cloths[0].self_collision = Some(Default::default());
+        }
+        let mut pairs = 0;
+        for _ in 0..25 {
+            pairs += world.step_frame(0.04).unwrap().self_collision_pairs;
+        }
+        // The upper half's lowest particle away from the fold and the edges (its edges may
+        // drape over the lower half's, down to the floor beside it).
+        let c = &world.cloths[0];
+        let lowest = c
+            .state
+            .positions
+            .iter()
+            .zip(&mesh.uvs.as_ref().unwrap()[..])
+            .filter(|(x, uv)| {
+                uv[0] * total > l + std::f64::consts::PI * r + 0.05
+                    && x.x > 0.05
+                    && (0.05..0.25).contains(&x.z)
+            })
+            .map(|(x, _)| x.y)
+            .fold(f64::INFINITY, f64::min);
+        (lowest, pairs)
+    };
+    let thickness = weft_core::Material::cotton().thickness;
+    let (through, none) = run(false);
+    assert_eq!(none, 0, "off, the pass never runs");
+    assert!(
+        through < 1.5 * thickness,
+        "without self-collision the halves pass: {through}"
+    );
+    let (held, pairs) = run(true);
+    assert!(pairs > 0);
+    assert!(
+        held > 1.7 * thickness,
+        "the upper half must lie on the lower: {held}"
+    );
+}

@@ -12,6 +12,7 @@ pub mod material;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod self_collision;
 pub mod solver;
 pub mod sparse;
 pub mod state;

@@ -7,6 +7,7 @@ use crate::collider::Collider;
 use crate::contact::Reaction;
 use crate::metrics;
 use crate::model::ClothModel;
+use crate::self_collision::SelfCollision;
 use crate::solver::{Air, Coupling, Environment, Method, Solver, SolverSettings, StepStats};
 use crate::state::ClothState;
 use crate::Vec3;
@@ -15,7 +16,23 @@ pub struct Cloth {
     pub name: String,
     pub model: ClothModel,
     pub state: ClothState,
+    /// Set to keep the cloth from passing through itself (off by default: it costs a hash a
+    /// substep).
+    pub self_collision: Option<SelfCollision>,
     solver: Box<dyn Solver>,
+}
+
+impl Cloth {
+    /// One substep: the solver, then the self-collision pass where it is on.
+    fn step(&mut self, env: &Environment, h: f64, stats: &mut FrameStats) {
+        if let Some(sc) = &mut self.self_collision {
+            sc.begin(&self.state);
+        }
+        stats.work += self.solver.step(&self.model, &mut self.state, env, h);
+        if let Some(sc) = &mut self.self_collision {
+            stats.self_collision_pairs += sc.resolve(&self.model, &mut self.state);
+        }
+    }
 }
 
 /// Where a bake is judged to have gone unstable.
@@ -58,6 +75,8 @@ pub struct FrameStats {
     pub rigid_body_steps: usize,
     /// Collider moves of keyframed colliders and bodies (0 where everything stands still).
     pub collider_moves: usize,
+    /// Particle–triangle pairs the self-collision pass pushed apart (0 where it is off).
+    pub self_collision_pairs: usize,
 }
 
 pub struct World {
@@ -127,6 +146,7 @@ impl World {
             name: name.into(),
             model,
             state,
+            self_collision: None,
             solver,
         });
     }
@@ -149,7 +169,7 @@ impl World {
             };
             for cloth in &mut self.cloths {
                 for _ in 0..substeps {
-                    stats.work += cloth.solver.step(&cloth.model, &mut cloth.state, &env, h);
+                    cloth.step(&env, h, &mut stats);
                 }
             }
             self.time += frame_time;
@@ -181,7 +201,7 @@ impl World {
                             h,
                         }),
                     };
-                    stats.work += cloth.solver.step(&cloth.model, &mut cloth.state, &env, h);
+                    cloth.step(&env, h, &mut stats);
                 }
                 if let Some(b) = &mut self.bodies {
                     let r = self.reactions.lock().unwrap();
