@@ -59,6 +59,8 @@ fn collider(name: &str, shape: &str) -> ColliderSpec {
         friction: None,
         thickness: 0.0,
         keys: Vec::new(),
+        mesh: None,
+        nodes: Vec::new(),
     }
 }
 

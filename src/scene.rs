@@ -240,6 +240,13 @@ pub struct ColliderSpec {
     /// `translation` and `rotation` are then the first key's.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub keys: Vec<KeySpec>,
+    /// For `shape = "mesh"`: the mesh file (OBJ, glTF, GLB), relative to the scene file, placed
+    /// by `translation` and `rotation`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh: Option<PathBuf>,
+    /// For a glTF mesh: the mesh nodes that make the collider (all if empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub nodes: Vec<String>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -303,11 +310,14 @@ impl BodySpec {
             friction: Some(self.friction),
             thickness: 0.0,
             keys: Vec::new(),
+            mesh: None,
+            nodes: Vec::new(),
         };
-        if self.shape == "plane" {
+        if self.shape == "plane" || self.shape == "mesh" {
             bail!(
-                "body `{}`: a plane cannot be a rigid body (use a [[collider]])",
-                self.name
+                "body `{}`: a {} cannot be a rigid body (use a [[collider]])",
+                self.name,
+                self.shape
             );
         }
         if !(self.density.is_finite() && self.density > 0.0) {
@@ -364,7 +374,13 @@ impl ColliderSpec {
             "sphere" => ColliderShape::Sphere { radius: length("radius", self.radius)? },
             "cylinder" => ColliderShape::Cylinder { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
             "capsule" => ColliderShape::Capsule { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
-            other => bail!("collider `{name}`: unknown shape `{other}` (known: plane, box, sphere, cylinder, capsule)"),
+            "mesh" => {
+                let path = self.mesh.as_ref().ok_or_else(|| anyhow::anyhow!("collider `{name}`: a mesh collider needs `mesh = \"FILE\"` (OBJ, glTF or GLB)"))?;
+                let m = weft_importers::load_nodes(path, &self.nodes)
+                    .with_context(|| format!("collider `{name}`"))?;
+                ColliderShape::Mesh { vertices: m.mesh.positions, triangles: m.mesh.triangles }
+            }
+            other => bail!("collider `{name}`: unknown shape `{other}` (known: plane, box, sphere, cylinder, capsule, mesh)"),
         };
         let (translation, rotation) = match self.keys.first() {
             Some(k) => (v(k.translation), v(k.rotation)),
@@ -469,6 +485,11 @@ impl Scene {
         }
         for dir in &mut scene.presets {
             *dir = base.join(&*dir);
+        }
+        for c in &mut scene.colliders {
+            if let Some(m) = &mut c.mesh {
+                *m = base.join(&*m);
+            }
         }
         scene.presets.extend_from_slice(extra_presets);
         scene.build(meshes)

@@ -293,3 +293,66 @@ fn self_collision_keeps_a_folded_sheet_from_passing_through_itself() {
         "the upper half must lie on the lower: {held}"
     );
 }
+
+/// A collider made from the user's own mesh (the `Table` node of a glTF: a box of 12
+/// triangles) holds the cloth as the box primitive of the same size does.
+#[test]
+fn a_mesh_collider_holds_cloth_like_its_primitive() {
+    let scene =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/gltf-table/scene.toml");
+    let run = |mesh: bool| {
+        let text = std::fs::read_to_string(&scene).unwrap();
+        let mut s = weft::scene::Scene::parse(&scene, &text).unwrap();
+        s.frames = 10;
+        let c = &mut s.colliders[0];
+        if mesh {
+            c.shape = "mesh".into();
+            c.mesh = Some(scene.parent().unwrap().join("table.gltf"));
+            c.nodes = vec!["Table".into()];
+            c.half_extents = None;
+            c.translation = [0.0; 3];
+        } else {
+            c.shape = "box".into();
+            c.half_extents = Some([0.3, 0.025, 0.3]);
+            c.translation = [0.0, 0.75, 0.0];
+            c.mesh = None;
+        }
+        let cloth = weft_importers::load_nodes(
+            &scene.parent().unwrap().join("table.gltf"),
+            &["Cloth".into()],
+        )
+        .unwrap();
+        let loaded = s.build(vec![cloth]).unwrap();
+        let mut world = bake::world(&loaded);
+        let mut out = Vec::new();
+        for _ in 0..10 {
+            world.step_frame(0.04).unwrap();
+            out.push(world.cloths[0].state.positions.clone());
+        }
+        out
+    };
+    let (fa, fb) = (run(true), run(false));
+    // The cloth lands at frame 5; two frames later the two agree to millimetres (the drape
+    // that follows is a chain of buckling choices, and parts further from there).
+    let (a, b) = (&fa[6], &fb[6]);
+    let rms = (a
+        .iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm_squared())
+        .sum::<f64>()
+        / a.len() as f64)
+        .sqrt();
+    assert!(rms < 3e-3, "mesh and primitive differ by {rms} m RMS");
+    let lowest = fa[9].iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    assert!(
+        lowest < 0.7,
+        "the cloth drapes over the table's rim: {lowest}"
+    );
+    let table = 0.775 + weft_core::Material::cotton().thickness - 1e-4;
+    for p in &fa[9] {
+        assert!(
+            !(p.x.abs() < 0.29 && p.z.abs() < 0.29 && p.y < table),
+            "a particle inside the table mesh: {p:?}"
+        );
+    }
+}

@@ -78,6 +78,11 @@ pub(crate) fn rapier_shape(shape: &ColliderShape) -> ColliderBuilder {
             radius,
             half_height,
         } => ColliderBuilder::capsule_y(*half_height as f32, *radius as f32),
+        ColliderShape::Mesh {
+            vertices,
+            triangles,
+        } => ColliderBuilder::trimesh(vertices.iter().map(to_rapier).collect(), triangles.clone())
+            .unwrap_or_else(|_| ColliderBuilder::ball(0.0)),
     }
 }
 

@@ -9,7 +9,9 @@ use parry3d::math::{Pose, Vector};
 use parry3d::query::Ray;
 use std::sync::Arc;
 
-use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, HalfSpace, Segment, Shape};
+use parry3d::shape::{
+    Ball, Capsule, Cuboid, Cylinder, HalfSpace, Segment, Shape, TriMesh, TriMeshFlags,
+};
 
 use crate::Vec3;
 
@@ -33,6 +35,12 @@ pub enum ColliderShape {
     Capsule {
         radius: f64,
         half_height: f64,
+    },
+    /// A triangle mesh (from an OBJ or glTF): closed, or a surface the cloth meets from the side
+    /// its triangles face (counter-clockwise); behind a face counts as inside.
+    Mesh {
+        vertices: Vec<Vec3>,
+        triangles: Vec<[u32; 3]>,
     },
 }
 
@@ -130,6 +138,20 @@ impl Collider {
                 radius,
                 half_height,
             } => Arc::new(Capsule::new_y(*half_height as f32, *radius as f32)),
+            ColliderShape::Mesh {
+                vertices,
+                triangles,
+            } => {
+                let v: Vec<Vector> = vertices.iter().map(to_parry).collect();
+                // Oriented (pseudo-normals: behind the surface is inside) where the mesh allows.
+                let flags = TriMeshFlags::ORIENTED | TriMeshFlags::MERGE_DUPLICATE_VERTICES;
+                match TriMesh::with_flags(v.clone(), triangles.clone(), flags) {
+                    Ok(m) => Arc::new(m),
+                    Err(_) => Arc::new(
+                        TriMesh::new(v, triangles.clone()).expect("a mesh checked by its importer"),
+                    ),
+                }
+            }
         };
         let pose = Pose::new(to_parry(&translation), to_parry(&rotation));
         let aabb = parry.compute_aabb(&pose);

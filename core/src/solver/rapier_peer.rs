@@ -10,7 +10,6 @@
 use rapier3d::prelude::*;
 
 use super::{Environment, Solver, StepStats};
-use crate::collider::ColliderShape;
 use crate::hinge;
 use crate::model::ClothModel;
 use crate::state::ClothState;
@@ -107,23 +106,7 @@ fn build(
     builder.edge_softness = softness;
     let handle = world.insert_soft_body(builder);
     for c in env.colliders {
-        let shape = match &c.shape {
-            ColliderShape::Plane { normal } => {
-                ColliderBuilder::new(SharedShape::halfspace(to_rapier(&normal.normalize())))
-            }
-            ColliderShape::Box { half_extents: e } => {
-                ColliderBuilder::cuboid(e.x as f32, e.y as f32, e.z as f32)
-            }
-            ColliderShape::Sphere { radius } => ColliderBuilder::ball(*radius as f32),
-            ColliderShape::Cylinder {
-                radius,
-                half_height,
-            } => ColliderBuilder::cylinder(*half_height as f32, *radius as f32),
-            ColliderShape::Capsule {
-                radius,
-                half_height,
-            } => ColliderBuilder::capsule_y(*half_height as f32, *radius as f32),
-        };
+        let shape = crate::bodies::rapier_shape(&c.shape);
         world.insert(
             RigidBodyBuilder::fixed()
                 .translation(to_rapier(&c.translation()))
