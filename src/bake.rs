@@ -29,6 +29,11 @@ pub fn world(loaded: &LoadedScene) -> World {
         }
     }
     world.add_bodies(&loaded.bodies);
+    world.wind_keys = s
+        .wind_keys
+        .iter()
+        .map(|k| (k.time, Vec3::from(k.velocity)))
+        .collect();
     world
 }
 

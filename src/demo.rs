@@ -92,6 +92,7 @@ fn scene(frames: usize, cloths: Vec<ClothSpec>) -> Scene {
         output: Output::default(),
         cloths,
         colliders: Vec::new(),
+        wind_keys: Vec::new(),
         bodies: Vec::new(),
         presets: Vec::new(),
     }
@@ -157,8 +158,8 @@ pub fn paddle(n: usize) -> Result<(Scene, ImportedMesh)> {
     Ok((s, imported(mesh, "sheet")))
 }
 
-/// `flag`: a 1.2 × 0.8 m polyester-like (silk preset) flag pinned along a 2 m pole flies in a
-/// 6 m/s wind.
+/// `flag`: a 1.2 × 0.8 m flag (silk preset) pinned along a 2 m pole flies in a wind that rises
+/// from 2 to 6 m/s over the first second, with gusts of 1 m/s over half a metre.
 pub fn flag(n: usize) -> Result<(Scene, ImportedMesh)> {
     // u along the flag from the pole (group edge_u0 at the pole), v down.
     let mesh = sheet(n * 3 / 2, n, |u, v| {
@@ -173,7 +174,22 @@ pub fn flag(n: usize) -> Result<(Scene, ImportedMesh)> {
     pole.half_height = Some(1.0);
     pole.translation = [0.0, 1.0, 0.0];
     s.colliders.push(pole);
-    s.air.wind = [6.0, 0.0, 0.5];
+    s.wind_keys = vec![
+        crate::scene::WindKey {
+            time: 0.0,
+            velocity: [2.0, 0.0, 0.0],
+        },
+        crate::scene::WindKey {
+            time: 1.0,
+            velocity: [6.0, 0.0, 0.5],
+        },
+    ];
+    s.air.gust = weft_core::solver::Gust {
+        speed: 1.0,
+        length: 0.5,
+        period: 0.7,
+        seed: 7,
+    };
     Ok((s, imported(mesh, "flag")))
 }
 

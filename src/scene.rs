@@ -32,6 +32,10 @@ pub struct Scene {
     pub cloths: Vec<ClothSpec>,
     #[serde(default, rename = "collider")]
     pub colliders: Vec<ColliderSpec>,
+    /// Wind keyframes: `[[wind]] time = 0.0, velocity = [6.0, 0.0, 0.0]`, linear between keys
+    /// (the `[air] wind` when there are none); `[air.gust]` adds turbulence.
+    #[serde(default, rename = "wind", skip_serializing_if = "Vec::is_empty")]
+    pub wind_keys: Vec<WindKey>,
     /// Rigid bodies, simulated by rapier3d and coupled with the cloth both ways.
     #[serde(default, rename = "body", skip_serializing_if = "Vec::is_empty")]
     pub bodies: Vec<BodySpec>,
@@ -251,6 +255,15 @@ pub struct ColliderSpec {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+pub struct WindKey {
+    /// s.
+    pub time: f64,
+    /// m/s.
+    pub velocity: [f64; 3],
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct KeySpec {
     /// s.
     pub time: f64,
@@ -447,6 +460,12 @@ impl Scene {
                 "{}: [output] up = `{}` (known: \"y\", \"z\")",
                 file.display(),
                 scene.output.up
+            );
+        }
+        if scene.wind_keys.windows(2).any(|w| w[1].time <= w[0].time) {
+            bail!(
+                "{}: [[wind]] keys must be in increasing time",
+                file.display()
             );
         }
         if !(scene.output.scale.is_finite() && scene.output.scale > 0.0) {

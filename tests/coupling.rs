@@ -356,3 +356,56 @@ fn a_mesh_collider_holds_cloth_like_its_primitive() {
         );
     }
 }
+
+/// `flag`: in its rising, gusty wind the flag flies (its free edge stays up and downwind) and
+/// flutters out of its plane; in still air nothing moves it out of its plane (it only shears under
+/// its weight). The gusts come from a seed: two bakes are identical.
+#[test]
+fn the_flag_flies_and_flutters_in_gusty_wind() {
+    let run = |wind: bool| {
+        let (mut scene, mesh) = demo::flag(12).unwrap();
+        if !wind {
+            scene.wind_keys.clear();
+            scene.air.gust.speed = 0.0;
+        }
+        let loaded = scene.build(vec![mesh]).unwrap();
+        let mut world = bake::world(&loaded);
+        let free: Vec<usize> = (0..world.cloths[0].model.particle_count())
+            .filter(|&i| (world.cloths[0].model.rest_positions[i].x - 1.23).abs() < 1e-6)
+            .collect();
+        let mut side = Vec::new();
+        let mut last = Vec::new();
+        for frame in 0..75 {
+            world.step_frame(0.04).unwrap();
+            let x = &world.cloths[0].state.positions;
+            let mean = free.iter().map(|&i| x[i]).sum::<Vec3>() / free.len() as f64;
+            if frame >= 50 {
+                side.push(mean.z);
+            }
+            last = x.clone();
+        }
+        let x = &world.cloths[0].state.positions;
+        let mean = free.iter().map(|&i| x[i]).sum::<Vec3>() / free.len() as f64;
+        let spread = {
+            let m = side.iter().sum::<f64>() / side.len() as f64;
+            (side.iter().map(|z| (z - m).powi(2)).sum::<f64>() / side.len() as f64).sqrt()
+        };
+        (mean, spread, last)
+    };
+    let (flying, flutter, a) = run(true);
+    let (still, calm, _) = run(false);
+    assert!(
+        flying.x > 0.9 && flying.y > 1.2,
+        "flying: free edge at {flying:?}"
+    );
+    assert!(
+        still.z == 0.0 && calm == 0.0,
+        "still air: free edge at {still:?}"
+    );
+    assert!(
+        flutter > 0.005,
+        "the free edge flutters: {flutter} m RMS sideways"
+    );
+    let (_, _, b) = run(true);
+    assert_eq!(a, b, "the same gusts every bake");
+}

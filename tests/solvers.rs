@@ -223,7 +223,9 @@ fn a_falling_sheet_reaches_terminal_speed_and_hovers_in_an_updraft() {
             ..Air::default()
         };
         w.add_cloth("sheet", model);
-        for _ in 0..50 {
+        // 1.2 s, eight time constants (v_t / g = 0.15 s). Later a falling plate begins to
+        // flutter and side-slip (it is unstable, as paper is), first in the least exact solver.
+        for _ in 0..30 {
             w.step_frame(0.04).unwrap();
         }
         let c = &w.cloths[0];

@@ -4,7 +4,8 @@
 
 use crate::elements;
 use crate::model::ClothModel;
-use crate::solver::Air;
+use crate::solver::{Air, AirModel};
+use crate::sparse::Block;
 use crate::Vec3;
 
 /// Adds the elastic forces of every spring, hinge and shear element at `x`, each with its
@@ -38,31 +39,55 @@ pub fn elastic(model: &ClothModel, x: &[Vec3], v: &[Vec3], f: &mut [Vec3]) {
     }
 }
 
-/// Each particle's normal scaled by one third of its triangles' area (m²).
-pub fn area_normals(model: &ClothModel, x: &[Vec3], out: &mut [Vec3]) {
-    out.iter_mut().for_each(|a| *a = Vec3::zeros());
-    for t in &model.triangles {
-        let [a, b, c] = t.map(|i| x[i as usize]);
-        let share = (b - a).cross(&(c - a)) / 6.0;
-        for &i in t {
-            out[i as usize] += share;
-        }
+/// The air's drag on one particle as a linear law in its velocity, f = b − D v, gathered from
+/// its triangles (see `Air`): D (N·s/m) and b (N).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Drag {
+    pub d: Block,
+    pub b: Vec3,
+}
+
+impl Drag {
+    /// The velocity after a step `h` for a particle of mass `m` moving at `v` under `force`
+    /// besides the drag, with the drag taken implicitly: (m + h D) v₁ = m v + h (force + b).
+    /// Never overshoots the wind however strong the drag.
+    #[inline]
+    pub fn step(&self, m: f64, v: &Vec3, force: &Vec3, h: f64) -> Vec3 {
+        let a = Block::identity() * m + self.d * h;
+        let rhs = v * m + (force + self.b) * h;
+        a.lu().solve(&rhs).unwrap_or(*v)
     }
 }
 
-/// The air's drag coefficient on a particle moving at `v`: f = −c ((v − w)·n) n with
-/// c = (½ ρ C_d |(v − w)·n| + η) A, w the wind. Returns (c, n, n·w); c = 0 in vacuum.
-#[inline]
-pub fn drag(air: &Air, area_normal: &Vec3, v: &Vec3) -> (f64, Vec3, f64) {
-    let area = area_normal.norm();
-    if !air.acts() || area == 0.0 {
-        return (0.0, Vec3::zeros(), 0.0);
+/// Each particle's drag law from its triangles at positions `x` and velocities `v`: each
+/// triangle's coefficient from its own area, normal and mean velocity relative to the wind at its
+/// centre, a third to each of its particles (per triangle, so folds do not cancel).
+pub fn air_drag(air: &Air, model: &ClothModel, x: &[Vec3], v: &[Vec3], out: &mut [Drag]) {
+    out.iter_mut().for_each(|d| *d = Drag::default());
+    for t in &model.triangles {
+        let [a, b, c] = t.map(|i| i as usize);
+        let area_vector = (x[b] - x[a]).cross(&(x[c] - x[a])) * 0.5;
+        let area = area_vector.norm();
+        if area == 0.0 {
+            continue;
+        }
+        let n = area_vector / area;
+        let centre = (x[a] + x[b] + x[c]) / 3.0;
+        let wind = air.wind_at(&centre);
+        let u = (v[a] + v[b] + v[c]) / 3.0 - wind;
+        let pressure = 0.5 * air.density * air.drag_coefficient * u.dot(&n).abs() * area / 3.0;
+        let viscous = air.viscosity * area / 3.0;
+        let nn = n * n.transpose();
+        let d = match air.model {
+            AirModel::Pressure => nn * (pressure + viscous),
+            AirModel::Formula17 => Block::identity() * pressure + nn * viscous,
+        };
+        let b_share = d * wind;
+        for &i in &[a, b, c] {
+            out[i].d += d;
+            out[i].b += b_share;
+        }
     }
-    let n = area_normal / area;
-    let wind = air.wind().dot(&n);
-    let relative = v.dot(&n) - wind;
-    let c = (0.5 * air.density * air.drag_coefficient * relative.abs() + air.viscosity) * area;
-    (c, n, wind)
 }
 
 /// The elastic energy of every spring, hinge and shear element at `x`, J.
@@ -165,4 +190,54 @@ pub fn highest_frequency(model: &ClothModel, x: &[Vec3]) -> f64 {
         v.iter_mut().for_each(|x| *x /= norm);
     }
     lambda.sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One triangle of area ½ m² at 45° to a 10 m/s wind: the pressure model pushes along its
+    /// normal with ½ ρ C_d A (u·n)², Formula 17 along the wind with C₃ A |n·U| |U|.
+    #[test]
+    fn air_models_on_an_inclined_plate() {
+        let mesh = crate::mesh::TriMesh {
+            positions: vec![
+                Vec3::zeros(),
+                Vec3::new(1.0, 0.0, 0.0),
+                Vec3::new(0.0, 1.0, 1.0) / 2f64.sqrt(),
+            ],
+            triangles: vec![[0, 1, 2]],
+            uvs: None,
+            groups: Default::default(),
+        };
+        let model =
+            ClothModel::new(&mesh, &crate::Material::cotton(), &[], Default::default()).unwrap();
+        let area = 0.5;
+        let n = Vec3::new(0.0, -1.0, 1.0) / 2f64.sqrt();
+        let v = vec![Vec3::zeros(); 3];
+        let wind = Vec3::new(0.0, 0.0, 10.0);
+        for (model_kind, expected) in [
+            (
+                AirModel::Pressure,
+                n * (0.5 * 1.2 * 1.2 * area * (wind.dot(&n)).powi(2)),
+            ),
+            (
+                AirModel::Formula17,
+                wind * (0.5 * 1.2 * 1.2 * area * wind.dot(&n).abs()),
+            ),
+        ] {
+            let air = Air {
+                wind: wind.into(),
+                model: model_kind,
+                ..Air::default()
+            };
+            let mut out = vec![Drag::default(); 3];
+            air_drag(&air, &model, &model.rest_positions, &v, &mut out);
+            let total: Vec3 = out.iter().map(|d| d.b).sum();
+            assert!(
+                (total - expected).norm() < 1e-9 * expected.norm(),
+                "{model_kind:?}: {total:?} vs {expected:?}"
+            );
+        }
+    }
 }

@@ -91,6 +91,9 @@ pub struct World {
     pub time: f64,
     /// Rigid bodies, coupled both ways; `None` in a scene without them.
     pub bodies: Option<Bodies>,
+    /// Wind keyframes (time s, velocity m/s), linear between them, held outside; empty: the
+    /// air's own `wind` throughout.
+    pub wind_keys: Vec<(f64, Vec3)>,
     reactions: Mutex<Vec<Reaction>>,
     start_velocities: Vec<Vec3>,
 }
@@ -107,6 +110,7 @@ impl World {
             frame: 0,
             time: 0.0,
             bodies: None,
+            wind_keys: Vec::new(),
             reactions: Mutex::new(Vec::new()),
             start_velocities: Vec::new(),
         }
@@ -119,6 +123,20 @@ impl World {
             return;
         }
         self.bodies = Some(Bodies::new(self.gravity, bodies, &mut self.colliders));
+    }
+
+    /// The keyframed wind at time `t`.
+    fn wind_at(&self, t: f64) -> Vec3 {
+        let k = &self.wind_keys;
+        let after = k.partition_point(|key| key.0 <= t);
+        if after == 0 {
+            return k[0].1;
+        }
+        if after == k.len() {
+            return k[k.len() - 1].1;
+        }
+        let (a, b) = (&k[after - 1], &k[after]);
+        a.1.lerp(&b.1, (t - a.0) / (b.0 - a.0))
     }
 
     /// Moves keyframed colliders to time `t1` and bodies' colliders to where they will be after
@@ -158,7 +176,10 @@ impl World {
         let h = frame_time / substeps as f64;
         let mut stats = FrameStats::default();
         self.frame += 1;
-        let moving = self.bodies.is_some() || self.colliders.iter().any(|c| c.track.is_some());
+        let moving = self.bodies.is_some()
+            || self.colliders.iter().any(|c| c.track.is_some())
+            || !self.wind_keys.is_empty()
+            || self.air.gusty();
         if !moving {
             // Everything stands still: each cloth steps its substeps on its own.
             let env = Environment {
@@ -178,7 +199,12 @@ impl World {
             // cloths' contact impulses and step.
             let coupled = self.bodies.is_some();
             for s in 0..substeps {
+                let t0 = self.time + frame_time * s as f64 / substeps as f64;
                 let t1 = self.time + frame_time * (s + 1) as f64 / substeps as f64;
+                self.air.time = t0;
+                if !self.wind_keys.is_empty() {
+                    self.air.wind = self.wind_at(t0).into();
+                }
                 stats.collider_moves += self.move_colliders(t1, h);
                 {
                     let mut r = self.reactions.lock().unwrap();

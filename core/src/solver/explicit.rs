@@ -14,7 +14,7 @@ use crate::Vec3;
 
 pub struct ExplicitEuler {
     force: Vec<Vec3>,
-    area_normal: Vec<Vec3>,
+    drag: Vec<forces::Drag>,
     previous: Vec<Vec3>,
     contacts: Contacts,
 }
@@ -24,7 +24,7 @@ impl ExplicitEuler {
         let n = model.particle_count();
         ExplicitEuler {
             force: vec![Vec3::zeros(); n],
-            area_normal: vec![Vec3::zeros(); n],
+            drag: vec![Default::default(); n],
             previous: vec![Vec3::zeros(); n],
             contacts: Contacts::default(),
         }
@@ -69,20 +69,21 @@ impl Solver for ExplicitEuler {
             *f = env.gravity * *m;
         }
         forces::elastic(model, x, v, &mut self.force);
-        if env.air.acts() {
-            forces::area_normals(model, x, &mut self.area_normal);
-            for i in 0..x.len() {
-                let (c, n, wind) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
-                // Drag may at most bring the normal motion to the wind's within the step.
-                let c = c.min(model.lumped_mass[i] / h);
-                self.force[i] -= n * (c * (v[i].dot(&n) - wind));
-            }
+        let air = env.air.acts();
+        if air {
+            forces::air_drag(&env.air, model, x, v, &mut self.drag);
         }
         self.contacts.add_forces(model, v, h, &mut self.force);
         self.previous.copy_from_slice(x);
         for i in 0..x.len() {
             if !model.pinned[i] {
-                v[i] += self.force[i] * (h / model.lumped_mass[i]);
+                let m = model.lumped_mass[i];
+                // Drag implicitly per particle (it may at most bring it to the wind's speed).
+                v[i] = if air {
+                    self.drag[i].step(m, &v[i], &self.force[i], h)
+                } else {
+                    v[i] + self.force[i] * (h / m)
+                };
                 x[i] += v[i] * h;
             }
         }

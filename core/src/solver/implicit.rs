@@ -54,7 +54,7 @@ pub struct ImplicitEuler {
     /// ∂θ/∂x of each hinge at the last assembly.
     hinge_grad: Vec<[Vec3; 4]>,
     /// Per particle: area-weighted normal (length = its share of area, m²).
-    area_normal: Vec<Vec3>,
+    drag: Vec<forces::Drag>,
 }
 
 /// Zeroes the rows of pinned particles (the filter S of Baraff–Witkin).
@@ -132,7 +132,7 @@ impl ImplicitEuler {
             x1: zeros(),
             contacts: Contacts::default(),
             hinge_grad: vec![[Vec3::zeros(); 4]; model.hinges.v.len()],
-            area_normal: zeros(),
+            drag: vec![Default::default(); n],
         }
     }
 
@@ -286,7 +286,7 @@ impl Solver for ImplicitEuler {
         self.contacts.find(env.colliders, model, x0);
         let air = env.air.acts();
         if air {
-            forces::area_normals(model, x0, &mut self.area_normal);
+            forces::air_drag(&env.air, model, x0, v0, &mut self.drag);
         }
         self.velocity.copy_from_slice(v0);
         let (mut iterations, mut newton) = (0, 0);
@@ -334,9 +334,10 @@ impl Solver for ImplicitEuler {
                 let d = self.pattern.diagonal[i] as usize;
                 self.values[d] += Block::identity() * m;
                 if air {
-                    let (c, nrm, wind) = forces::drag(&env.air, &self.area_normal[i], &v0[i]);
-                    self.values[d] += nrm * nrm.transpose() * (h * c);
-                    self.rhs[i] -= nrm * (h * c * (self.velocity[i].dot(&nrm) - wind));
+                    // f = b − D v₁: D into the matrix, b − D v into the right-hand side.
+                    let drag = &self.drag[i];
+                    self.values[d] += drag.d * h;
+                    self.rhs[i] += (drag.b - drag.d * self.velocity[i]) * h;
                 }
             }
             // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n, and friction

@@ -37,9 +37,13 @@ pub struct Coupling<'a> {
     pub h: f64,
 }
 
-/// Still air: each particle feels the pressure drag of its share of the cloth moving through it,
-/// f = −(½ ρ C_d |u·n| + η) A (u·n) n with u = v − wind (the seed's Formula 17, plus an optional
-/// linear, viscous part η), with A one third of the area of its triangles and n its normal.
+/// Air: every triangle feels the drag of the air moving past it, shared by its three particles.
+/// With u = v̄ − w the triangle's velocity relative to the wind (w evaluated at its centre), n its
+/// normal and A its area:
+/// - `pressure` (default): f = −(½ ρ C_d |u·n| + η) A (u·n) n, the pressure on a plate, along
+///   its normal (what lifts a flag and flutters it);
+/// - `formula-17`: the seed's Formula 17, F = C₃ A |n·U| U with U = −u and C₃ = ½ ρ C_d: drag
+///   along the relative wind, proportional to the area it sees (plus η A (u·n) n).
 /// `density = 0` and `viscosity = 0` is vacuum. A large η settles a scene to its static
 /// equilibrium quickly without changing that equilibrium (dynamic relaxation).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -52,7 +56,84 @@ pub struct Air {
     /// Linear drag per area and normal speed, N·s/m³ (0 for real air at cloth speeds).
     pub viscosity: f64,
     /// The air's own velocity (wind), m/s: drag acts on the cloth's velocity relative to it.
+    /// Keyframed by the scene's `[[wind]]` keys where it has them.
     pub wind: [f64; 3],
+    pub model: AirModel,
+    /// Turbulence added to the wind.
+    pub gust: Gust,
+    /// Simulated time, s (set by the world each substep; the gusts move with it).
+    #[serde(skip)]
+    pub time: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AirModel {
+    #[default]
+    Pressure,
+    #[serde(rename = "formula-17")]
+    Formula17,
+}
+
+/// Turbulence: a smooth random velocity field of about `speed` (m/s, RMS per axis), coherent
+/// over `length` (m) and changing over `period` (s): a sum of travelling sine modes with
+/// directions, wave vectors and phases drawn from `seed` (the same seed, the same gusts).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gust {
+    pub speed: f64,
+    pub length: f64,
+    pub period: f64,
+    pub seed: u64,
+}
+
+impl Default for Gust {
+    fn default() -> Self {
+        Gust {
+            speed: 0.0,
+            length: 1.0,
+            period: 1.0,
+            seed: 1,
+        }
+    }
+}
+
+/// splitmix64: a well-mixed 64-bit sequence from a seed (Steele et al. 2014).
+fn splitmix(state: &mut u64) -> f64 {
+    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+impl Gust {
+    const MODES: usize = 8;
+
+    /// The gust velocity at `x` and time `t`, m/s.
+    pub fn at(&self, x: &Vec3, t: f64) -> Vec3 {
+        if self.speed == 0.0 {
+            return Vec3::zeros();
+        }
+        let mut state = self.seed;
+        let unit = |state: &mut u64| {
+            let z = 2.0 * splitmix(state) - 1.0;
+            let a = std::f64::consts::TAU * splitmix(state);
+            let r = (1.0 - z * z).sqrt();
+            Vec3::new(r * a.cos(), r * a.sin(), z)
+        };
+        let mut sum = Vec3::zeros();
+        for _ in 0..Self::MODES {
+            let d = unit(&mut state);
+            let k = unit(&mut state)
+                * (std::f64::consts::TAU / self.length * (0.5 + splitmix(&mut state)));
+            let w = std::f64::consts::TAU / self.period * (0.5 + splitmix(&mut state));
+            let phase = std::f64::consts::TAU * splitmix(&mut state);
+            sum += d * (k.dot(x) - w * t + phase).sin();
+        }
+        // Each mode contributes ⟨sin²⟩ = ½ spread over three axes.
+        sum * (self.speed * (6.0 / Self::MODES as f64).sqrt())
+    }
 }
 
 impl Default for Air {
@@ -62,6 +143,9 @@ impl Default for Air {
             drag_coefficient: 1.2,
             viscosity: 0.0,
             wind: [0.0; 3],
+            model: AirModel::Pressure,
+            gust: Gust::default(),
+            time: 0.0,
         }
     }
 }
@@ -71,8 +155,7 @@ impl Air {
         Air {
             density: 0.0,
             drag_coefficient: 0.0,
-            viscosity: 0.0,
-            wind: [0.0; 3],
+            ..Air::default()
         }
     }
 
@@ -83,6 +166,16 @@ impl Air {
 
     pub fn wind(&self) -> Vec3 {
         Vec3::from(self.wind)
+    }
+
+    /// The wind at `x` now: the (keyframed) wind plus the gusts.
+    pub fn wind_at(&self, x: &Vec3) -> Vec3 {
+        self.wind() + self.gust.at(x, self.time)
+    }
+
+    /// Whether the wind changes in space or time (the gusts).
+    pub fn gusty(&self) -> bool {
+        self.gust.speed != 0.0
     }
 }
 

@@ -101,9 +101,8 @@ pub struct VertexBlockDescent {
     shear: Around,
     inertia_target: Vec<Vec3>,
     previous: Vec<Vec3>,
-    area_normal: Vec<Vec3>,
     /// Air drag coefficient, normal and the wind along it per particle, from v₀.
-    drag: Vec<(f64, Vec3, f64)>,
+    drag: Vec<forces::Drag>,
     /// Fold rate of each hinge at the start of the substep (for hysteresis), rad/s.
     hinge_rate: Vec<f64>,
     /// Edge-contact force and Hessian gathered per particle for the colour at hand.
@@ -137,8 +136,7 @@ impl VertexBlockDescent {
             shear: Around::build(n, model.shear.v.iter().map(|v| v.to_vec())),
             inertia_target: vec![Vec3::zeros(); n],
             previous: vec![Vec3::zeros(); n],
-            area_normal: vec![Vec3::zeros(); n],
-            drag: vec![(0.0, Vec3::zeros(), 0.0); n],
+            drag: vec![Default::default(); n],
             hinge_rate: vec![0.0; model.hinges.v.len()],
             extra_force: vec![Vec3::zeros(); n],
             extra_hessian: vec![Block::zeros(); n],
@@ -197,11 +195,10 @@ impl VertexBlockDescent {
             f += fs[k] - g[k] * (moved * ks * beta_h);
             hess += g[k] * g[k].transpose() * (ks * (1.0 + beta_h));
         }
-        let (c, n, wind) = self.drag[i];
-        if c > 0.0 {
-            f -= n * (c * (n.dot(&(x[i] - x0[i])) / h - wind));
-            hess += n * n.transpose() * (c / h);
-        }
+        // Air: f = b − D v with v = (x − x₀)/h.
+        let drag = &self.drag[i];
+        f += drag.b - drag.d * ((x[i] - x0[i]) / h);
+        hess += drag.d / h;
         let j = self.contact_of[i];
         if j != NO_CONTACT {
             let j = j as usize;
@@ -271,10 +268,9 @@ impl Solver for VertexBlockDescent {
             };
         }
         if env.air.acts() {
-            forces::area_normals(model, x0, &mut self.area_normal);
-            for i in 0..n {
-                self.drag[i] = forces::drag(&env.air, &self.area_normal[i], &v0[i]);
-            }
+            forces::air_drag(&env.air, model, x0, v0, &mut self.drag);
+        } else {
+            self.drag.iter_mut().for_each(|d| *d = Default::default());
         }
         for (e, rate) in self.hinge_rate.iter_mut().enumerate() {
             let (_, g, _) = elements::hinge(&model.hinges, e, x0);

@@ -30,7 +30,7 @@ pub struct Xpbd {
     lambda_edges: Vec<f64>,
     inverse_mass: Vec<f64>,
     previous: Vec<Vec3>,
-    area_normal: Vec<Vec3>,
+    drag: Vec<forces::Drag>,
     contacts: Contacts,
 }
 
@@ -52,7 +52,7 @@ impl Xpbd {
                 .map(|(m, &p)| if p { 0.0 } else { 1.0 / m })
                 .collect(),
             previous: vec![Vec3::zeros(); n],
-            area_normal: vec![Vec3::zeros(); n],
+            drag: vec![Default::default(); n],
             contacts: Contacts::default(),
         }
     }
@@ -105,21 +105,21 @@ impl Solver for Xpbd {
         let (x, v) = (&mut state.positions, &mut state.velocities);
         self.previous.copy_from_slice(x);
         self.contacts.find(env.colliders, model, x);
-        if env.air.acts() {
-            forces::area_normals(model, x, &mut self.area_normal);
+        let air = env.air.acts();
+        if air {
+            forces::air_drag(&env.air, model, x, v, &mut self.drag);
         }
         for i in 0..n {
             if model.pinned[i] {
                 continue;
             }
-            v[i] += env.gravity * h;
-            if env.air.acts() {
-                let (c, nrm, wind) = forces::drag(&env.air, &self.area_normal[i], &v[i]);
-                // Implicit in the normal speed relative to the wind: never overshoots it.
-                let vn = v[i].dot(&nrm) - wind;
-                v[i] -= nrm
-                    * (vn * (h * c / model.lumped_mass[i]) / (1.0 + h * c / model.lumped_mass[i]));
-            }
+            let m = model.lumped_mass[i];
+            // Gravity, and the drag implicitly (never overshoots the wind).
+            v[i] = if air {
+                self.drag[i].step(m, &v[i], &(env.gravity * m), h)
+            } else {
+                v[i] + env.gravity * h
+            };
             x[i] += v[i] * h;
         }
         for l in [
