@@ -29,6 +29,14 @@ pub fn world(loaded: &LoadedScene) -> World {
         }
     }
     world.add_bodies(&loaded.bodies);
+    for (k, c) in loaded.cloths.iter().enumerate() {
+        for (body, particles) in &c.attached {
+            let particles: Vec<usize> = particles.iter().map(|&p| p as usize).collect();
+            world
+                .attach(k, &particles, *body)
+                .expect("attachments are checked when the scene is built");
+        }
+    }
     world.wind_keys = s
         .wind_keys
         .iter()

@@ -42,6 +42,7 @@ fn cloth(name: &str, preset: &str, pin: Vec<Pin>) -> ClothSpec {
         material: MaterialOverrides::default(),
         bending: Default::default(),
         pin,
+        attach: Vec::new(),
         self_collision: false,
     }
 }

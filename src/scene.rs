@@ -165,6 +165,9 @@ pub struct ClothSpec {
     /// Vertex groups (by name) or vertex indices (in the file's order, from 0) held fixed.
     #[serde(default)]
     pub pin: Vec<Pin>,
+    /// Particles carried by rigid bodies: `attach = [{ body = "pole", pin = ["edge"] }]`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub attach: Vec<AttachSpec>,
     /// Keep the cloth from passing through itself (costs a spatial hash a substep).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub self_collision: bool,
@@ -251,6 +254,16 @@ pub struct ColliderSpec {
     /// For a glTF mesh: the mesh nodes that make the collider (all if empty).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub nodes: Vec<String>,
+}
+
+/// Cloth vertices carried by a rigid body (they follow it, and it feels them pull).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttachSpec {
+    /// The `[[body]]`'s name.
+    pub body: String,
+    /// Vertex groups or file vertex indices, as for `pin`.
+    pub pin: Vec<Pin>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -424,6 +437,8 @@ impl ColliderSpec {
 
 /// A cloth ready to simulate: its mesh as imported and the model built from it.
 pub struct LoadedCloth {
+    /// Particles carried by bodies: (body index, particles).
+    pub attached: Vec<(usize, Vec<u32>)>,
     pub name: String,
     pub imported: ImportedMesh,
     pub model: ClothModel,
@@ -523,22 +538,44 @@ impl Scene {
                 .get(&spec.preset)
                 .with_context(|| format!("cloth `{}`", spec.name))?;
             let material = spec.material.apply(&preset.material);
-            let mut pins = Vec::new();
-            for p in &spec.pin {
-                match p {
-                    Pin::Vertex(i) => match imported.file_to_sim.get(*i as usize) {
-                        Some(&s) => pins.push(s),
-                        None => bail!("cloth `{}`: pinned vertex {i} does not exist (the mesh has {} vertices)", spec.name, imported.file_to_sim.len()),
-                    },
-                    Pin::Group(g) => match imported.mesh.groups.get(g) {
-                        Some(vs) => pins.extend_from_slice(vs),
-                        None => bail!(
-                            "cloth `{}`: no vertex group `{g}` in its mesh (groups: {})",
-                            spec.name,
-                            imported.mesh.groups.keys().cloned().collect::<Vec<_>>().join(", ")
-                        ),
-                    },
+            let resolve = |list: &[Pin]| -> Result<Vec<u32>> {
+                let mut out = Vec::new();
+                for p in list {
+                    match p {
+                        Pin::Vertex(i) => match imported.file_to_sim.get(*i as usize) {
+                            Some(&s) => out.push(s),
+                            None => bail!("cloth `{}`: pinned vertex {i} does not exist (the mesh has {} vertices)", spec.name, imported.file_to_sim.len()),
+                        },
+                        Pin::Group(g) => match imported.mesh.groups.get(g) {
+                            Some(vs) => out.extend_from_slice(vs),
+                            None => bail!(
+                                "cloth `{}`: no vertex group `{g}` in its mesh (groups: {})",
+                                spec.name,
+                                imported.mesh.groups.keys().cloned().collect::<Vec<_>>().join(", ")
+                            ),
+                        },
+                    }
                 }
+                Ok(out)
+            };
+            let mut pins = resolve(&spec.pin)?;
+            let mut attached = Vec::new();
+            for a in &spec.attach {
+                let body =
+                    self.bodies
+                        .iter()
+                        .position(|b| b.name == a.body)
+                        .with_context(|| {
+                            format!(
+                        "cloth `{}`: attached to `{}`, which is not a [[body]] (bodies: {})",
+                        spec.name,
+                        a.body,
+                        self.bodies.iter().map(|b| b.name.as_str()).collect::<Vec<_>>().join(", ")
+                    )
+                        })?;
+                let particles = resolve(&a.pin)?;
+                pins.extend_from_slice(&particles);
+                attached.push((body, particles));
             }
             let model = ClothModel::new(&imported.mesh, &material, &pins, spec.bending)
                 .with_context(|| format!("cloth `{}`", spec.name))?;
@@ -546,6 +583,7 @@ impl Scene {
                 name: spec.name.clone(),
                 imported,
                 model,
+                attached,
             });
         }
         let colliders = self

@@ -409,3 +409,74 @@ fn the_flag_flies_and_flutters_in_gusty_wind() {
     let (_, _, b) = run(true);
     assert_eq!(a, b, "the same gusts every bake");
 }
+
+/// A sheet carried by a box (one edge attached) as both fall and the box spins: the carried
+/// particles stay where they were on the box, and the pair's momentum changes by gravity alone
+/// (what the sheet pulls, the box feels), within 1 %.
+#[test]
+fn cloth_attached_to_a_body_moves_with_it_both_ways() {
+    let mesh = weft_core::mesh::sheet(8, 8, |u, v| Vec3::new(0.1 + 0.5 * u, 1.0, -0.25 + 0.5 * v));
+    let edge: Vec<u32> = mesh.groups["edge_u0"].clone();
+    let model = weft_core::ClothModel::new(
+        &mesh,
+        &weft_core::Material::cotton(),
+        &edge,
+        Default::default(),
+    )
+    .unwrap();
+    let mut world = weft_core::World::new(Vec3::new(0.0, -9.81, 0.0), vec![], Default::default());
+    world.air = weft_core::Air::vacuum();
+    world.add_cloth("cape", model);
+    world.add_bodies(&[weft_core::BodyDesc {
+        name: "box".into(),
+        shape: weft_core::ColliderShape::Box {
+            half_extents: Vec3::new(0.1, 0.1, 0.3),
+        },
+        translation: Vec3::new(0.0, 1.0, 0.0),
+        rotation: Vec3::zeros(),
+        linear_velocity: Vec3::new(1.0, 2.0, 0.0),
+        angular_velocity: Vec3::new(0.0, 0.0, 3.0),
+        density: 100.0,
+        friction: 0.5,
+        restitution: 0.0,
+        dynamic: true,
+    }]);
+    let particles: Vec<usize> = edge.iter().map(|&p| p as usize).collect();
+    world.attach(0, &particles, 0).unwrap();
+    let b = world.bodies.as_ref().unwrap();
+    let (mb, mc) = (b.mass(0), world.cloths[0].model.total_mass());
+    let momentum = |w: &weft_core::World| {
+        let c = &w.cloths[0];
+        let cloth: Vec3 = c
+            .state
+            .velocities
+            .iter()
+            .zip(&c.model.lumped_mass)
+            .map(|(v, m)| v * *m)
+            .sum();
+        cloth + w.bodies.as_ref().unwrap().velocity(0).0 * mb
+    };
+    // The carried particles move with the box from the first substep on.
+    world.step_frame(0.04).unwrap();
+    let p0 = momentum(&world);
+    for _ in 0..15 {
+        world.step_frame(0.04).unwrap();
+    }
+    let gained = momentum(&world) - p0;
+    let expected = Vec3::new(0.0, -9.81, 0.0) * ((mb + mc) * 0.6);
+    assert!(
+        (gained - expected).norm() < 0.01 * expected.norm(),
+        "momentum gained {gained:?}, gravity gave {expected:?}"
+    );
+    let (x, r) = world.bodies.as_ref().unwrap().pose(0);
+    let q = nalgebra::UnitQuaternion::from_scaled_axis(r);
+    assert!(r.norm() > 0.5, "the box turned: {r:?}");
+    let c = &world.cloths[0];
+    for &i in &particles {
+        let local = q.inverse() * (c.state.positions[i] - x);
+        assert!(
+            (local.x - 0.1).abs() < 2e-3,
+            "carried particle {i} drifted: {local:?}"
+        );
+    }
+}

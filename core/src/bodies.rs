@@ -178,6 +178,11 @@ impl Bodies {
             .collect()
     }
 
+    /// Body `k`'s centre of mass, world frame.
+    pub fn centre_of_mass(&self, k: usize) -> Vec3 {
+        from_rapier(self.world.bodies[self.handles[k]].center_of_mass())
+    }
+
     pub fn mass(&self, k: usize) -> f64 {
         self.world.bodies[self.handles[k]].mass() as f64
     }

@@ -79,6 +79,18 @@ pub struct FrameStats {
     pub self_collision_pairs: usize,
 }
 
+/// A cloth particle carried by a rigid body: a point fixed in the body's frame.
+#[derive(Clone, Debug)]
+struct Attachment {
+    cloth: usize,
+    particle: usize,
+    body: usize,
+    /// The body's collider (its pose is the body's).
+    collider: usize,
+    local: Vec3,
+    velocity: Vec3,
+}
+
 pub struct World {
     pub cloths: Vec<Cloth>,
     pub colliders: Vec<Collider>,
@@ -94,6 +106,9 @@ pub struct World {
     /// Wind keyframes (time s, velocity m/s), linear between them, held outside; empty: the
     /// air's own `wind` throughout.
     pub wind_keys: Vec<(f64, Vec3)>,
+    /// Cloth particles carried by rigid bodies (pinned in their cloth's model).
+    attachments: Vec<Attachment>,
+    elastic_scratch: Vec<Vec3>,
     reactions: Mutex<Vec<Reaction>>,
     start_velocities: Vec<Vec3>,
 }
@@ -111,6 +126,8 @@ impl World {
             time: 0.0,
             bodies: None,
             wind_keys: Vec::new(),
+            attachments: Vec::new(),
+            elastic_scratch: Vec::new(),
             reactions: Mutex::new(Vec::new()),
             start_velocities: Vec::new(),
         }
@@ -123,6 +140,83 @@ impl World {
             return;
         }
         self.bodies = Some(Bodies::new(self.gravity, bodies, &mut self.colliders));
+    }
+
+    /// Carries `particles` of cloth `cloth` (pinned in its model) on rigid body `body` (added by
+    /// `add_bodies`) where they are now. The body pulls them along and feels what they pull:
+    /// each substep the impulse h f + h m g − m Δv of every carried particle goes to the body.
+    pub fn attach(&mut self, cloth: usize, particles: &[usize], body: usize) -> Result<(), String> {
+        let b = self
+            .bodies
+            .as_ref()
+            .ok_or("there are no rigid bodies to attach to")?;
+        let collider = *b
+            .colliders
+            .get(body)
+            .ok_or_else(|| format!("no body {body}"))?;
+        let c = &self.cloths[cloth];
+        let (origin, r) = b.pose(body);
+        let q = nalgebra::UnitQuaternion::from_scaled_axis(r);
+        for &i in particles {
+            if !c.model.pinned[i] {
+                return Err(format!(
+                    "cloth `{}`: particle {i} must be pinned in its model to be carried",
+                    c.name
+                ));
+            }
+            let local = q.inverse() * (c.state.positions[i] - origin);
+            self.attachments.push(Attachment {
+                cloth,
+                particle: i,
+                body,
+                collider,
+                local,
+                velocity: Vec3::zeros(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Puts carried particles where their bodies are now, moving with them: the solvers move a
+    /// pin at its velocity over the substep.
+    fn carry(&mut self) {
+        let Some(bodies) = &self.bodies else { return };
+        for a in &mut self.attachments {
+            let (x, r) = bodies.pose(a.body);
+            let (v, w) = bodies.velocity(a.body);
+            let p = x + nalgebra::UnitQuaternion::from_scaled_axis(r) * a.local;
+            let s = &mut self.cloths[a.cloth].state;
+            s.positions[a.particle] = p;
+            s.velocities[a.particle] = v + w.cross(&(p - bodies.centre_of_mass(a.body)));
+        }
+    }
+
+    /// What the carried particles of cloth `k` pulled on their bodies over a substep `h`.
+    fn carried_reactions(&mut self, k: usize, h: f64) {
+        if !self.attachments.iter().any(|a| a.cloth == k) {
+            return;
+        }
+        let cloth = &self.cloths[k];
+        self.elastic_scratch.clear();
+        self.elastic_scratch
+            .resize(cloth.model.particle_count(), Vec3::zeros());
+        crate::forces::elastic(
+            &cloth.model,
+            &cloth.state.positions,
+            &cloth.state.velocities,
+            &mut self.elastic_scratch,
+        );
+        let mut r = self.reactions.lock().unwrap();
+        for a in self.attachments.iter_mut().filter(|a| a.cloth == k) {
+            let i = a.particle;
+            let m = cloth.model.lumped_mass[i];
+            let v = cloth.state.velocities[i];
+            let j = (self.elastic_scratch[i] + self.gravity * m) * h - (v - a.velocity) * m;
+            a.velocity = v;
+            let arm = cloth.state.positions[i] - self.colliders[a.collider].translation();
+            r[a.collider].impulse += j;
+            r[a.collider].angular_impulse += arm.cross(&j);
+        }
     }
 
     /// The keyframed wind at time `t`.
@@ -206,12 +300,16 @@ impl World {
                     self.air.wind = self.wind_at(t0).into();
                 }
                 stats.collider_moves += self.move_colliders(t1, h);
+                if !self.attachments.is_empty() {
+                    self.carry();
+                }
                 {
                     let mut r = self.reactions.lock().unwrap();
                     r.clear();
                     r.resize(self.colliders.len(), Reaction::default());
                 }
-                for cloth in &mut self.cloths {
+                for k in 0..self.cloths.len() {
+                    let cloth = &mut self.cloths[k];
                     if coupled {
                         self.start_velocities.clear();
                         self.start_velocities
@@ -228,6 +326,9 @@ impl World {
                         }),
                     };
                     cloth.step(&env, h, &mut stats);
+                    if coupled {
+                        self.carried_reactions(k, h);
+                    }
                 }
                 if let Some(b) = &mut self.bodies {
                     let r = self.reactions.lock().unwrap();

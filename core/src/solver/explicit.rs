@@ -76,7 +76,10 @@ impl Solver for ExplicitEuler {
         self.contacts.add_forces(model, v, h, &mut self.force);
         self.previous.copy_from_slice(x);
         for i in 0..x.len() {
-            if !model.pinned[i] {
+            if model.pinned[i] {
+                // A pin moves as it is driven (a body carrying it); a fixed one has v = 0.
+                x[i] += v[i] * h;
+            } else {
                 let m = model.lumped_mass[i];
                 // Drag implicitly per particle (it may at most bring it to the wind's speed).
                 v[i] = if air {

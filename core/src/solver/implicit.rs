@@ -136,7 +136,8 @@ impl ImplicitEuler {
         }
     }
 
-    /// x₁ = x₀ + ½ h (v₀ + v₁) for every particle that is not pinned.
+    /// x₁ = x₀ + ½ h (v₀ + v₁); a pin moves at the velocity it is driven with (a body carrying
+    /// it; zero for a fixed pin).
     fn predict(&mut self, model: &ClothModel, x0: &[Vec3], v0: &[Vec3], h: f64) {
         self.x1
             .par_iter_mut()
@@ -147,7 +148,7 @@ impl ImplicitEuler {
             .with_min_len(MIN_PAR_LEN)
             .for_each(|((((x, x0), v0), v1), &pinned)| {
                 *x = if pinned {
-                    *x0
+                    x0 + v0 * h
                 } else {
                     x0 + (v0 + v1) * (0.5 * h)
                 }

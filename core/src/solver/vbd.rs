@@ -262,7 +262,8 @@ impl Solver for VertexBlockDescent {
         let (x0, v0) = (&state.positions, &state.velocities);
         for i in 0..n {
             self.inertia_target[i] = if model.pinned[i] {
-                x0[i]
+                // A pin moves as it is driven (a body carrying it); a fixed one has v = 0.
+                x0[i] + v0[i] * h
             } else {
                 x0[i] + v0[i] * h + env.gravity * (h * h)
             };

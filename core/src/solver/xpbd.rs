@@ -111,6 +111,8 @@ impl Solver for Xpbd {
         }
         for i in 0..n {
             if model.pinned[i] {
+                // A pin moves as it is driven (a body carrying it); a fixed one has v = 0.
+                x[i] += v[i] * h;
                 continue;
             }
             let m = model.lumped_mass[i];
