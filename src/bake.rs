@@ -61,6 +61,74 @@ fn as_written(loaded: &LoadedScene, x: &[Vec3], file_to_sim: &[u32]) -> Vec<[f32
         .collect()
 }
 
+/// The bodies' tracks for the caches: `placed` in the files' units and up axis (Z-up turns the
+/// world by +90° about X: x' = r x, q' = r q, the shape staying in the body's own frame), else in
+/// weft's frame.
+fn body_tracks(
+    loaded: &LoadedScene,
+    poses: &[Vec<(Vec3, nalgebra::UnitQuaternion<f64>)>],
+    placed: bool,
+) -> Vec<weft_exporters::BodyTrack> {
+    let output = &loaded.scene.output;
+    let s = if placed { output.scale as f32 } else { 1.0 };
+    let turn = if placed && output.up == "z" {
+        nalgebra::UnitQuaternion::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2)
+    } else {
+        nalgebra::UnitQuaternion::identity()
+    };
+    loaded
+        .bodies
+        .iter()
+        .enumerate()
+        .map(|(k, b)| {
+            use weft_core::ColliderShape as S;
+            use weft_exporters::BodyShape;
+            let shape = match &b.shape {
+                S::Box { half_extents: e } => BodyShape::Box {
+                    half_extents: [e.x as f32 * s, e.y as f32 * s, e.z as f32 * s],
+                },
+                S::Sphere { radius } => BodyShape::Sphere {
+                    radius: *radius as f32 * s,
+                },
+                S::Cylinder {
+                    radius,
+                    half_height,
+                } => BodyShape::Cylinder {
+                    radius: *radius as f32 * s,
+                    half_height: *half_height as f32 * s,
+                },
+                S::Capsule {
+                    radius,
+                    half_height,
+                } => BodyShape::Capsule {
+                    radius: *radius as f32 * s,
+                    half_height: *half_height as f32 * s,
+                },
+                S::Plane { .. } | S::Mesh { .. } => BodyShape::Sphere { radius: 0.0 },
+            };
+            let (translations, rotations) = poses
+                .iter()
+                .map(|frame| {
+                    let (x, q) = frame[k];
+                    let t = if placed {
+                        output.place([x.x as f32, x.y as f32, x.z as f32])
+                    } else {
+                        [x.x as f32, x.y as f32, x.z as f32]
+                    };
+                    let q = turn * q;
+                    (t, [q.i as f32, q.j as f32, q.k as f32, q.w as f32])
+                })
+                .unzip();
+            weft_exporters::BodyTrack {
+                name: b.name.clone(),
+                shape,
+                translations,
+                rotations,
+            }
+        })
+        .collect()
+}
+
 /// Positions for the glTF cache: placed like every other file's for a new GLB; for a cloth
 /// read from a glTF, in that file's own space (the up axis and scale go on a root node).
 fn gltf_positions(
@@ -273,36 +341,19 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
         indicatif::ProgressBar::hidden()
     };
     let dt = 1.0 / loaded.scene.fps;
-    // Rigid bodies: their transforms per frame, written as JSON at the end.
-    let mut body_frames: Vec<serde_json::Value> = Vec::new();
-    let body_frame = |world: &World, frame: usize| -> serde_json::Value {
+    // Rigid bodies: their poses per frame (weft's frame), written at the end.
+    let mut body_poses: Vec<Vec<(Vec3, nalgebra::UnitQuaternion<f64>)>> = Vec::new();
+    let poses = |world: &World| {
         let b = world.bodies.as_ref().unwrap();
-        let place = |p: Vec3| {
-            loaded
-                .scene
-                .output
-                .place([p.x as f32, p.y as f32, p.z as f32])
-        };
-        serde_json::json!({
-            "frame": frame,
-            "time": frame as f64 * dt,
-            "bodies": (0..b.len()).map(|k| {
+        (0..b.len())
+            .map(|k| {
                 let (x, r) = b.pose(k);
-                let mut q = nalgebra::UnitQuaternion::from_scaled_axis(r);
-                if loaded.scene.output.up == "z" {
-                    // Z-up turns the world by +90° about X: q' = r q r⁻¹.
-                    let turn = nalgebra::UnitQuaternion::from_scaled_axis(Vec3::x() * std::f64::consts::FRAC_PI_2);
-                    q = turn * q * turn.inverse();
-                }
-                serde_json::json!({
-                    "translation": place(x),
-                    "rotation_xyzw": [q.i, q.j, q.k, q.w],
-                })
-            }).collect::<Vec<_>>(),
-        })
+                (x, nalgebra::UnitQuaternion::from_scaled_axis(r))
+            })
+            .collect::<Vec<_>>()
     };
     if world.bodies.is_some() {
-        body_frames.push(body_frame(&world, 0));
+        body_poses.push(poses(&world));
     }
     let mut result = Ok(());
     for frame in 1..=frames {
@@ -315,7 +366,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             break;
         }
         if world.bodies.is_some() {
-            body_frames.push(body_frame(&world, frame));
+            body_poses.push(poses(&world));
         }
         for (k, (c, lc)) in world.cloths.iter().zip(&loaded.cloths).enumerate() {
             let x = as_written(loaded, &c.state.positions, &lc.imported.file_to_sim);
@@ -351,6 +402,19 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     for w in usd {
         w.finish()?;
     }
+    let placed = body_tracks(loaded, &body_poses, true);
+    let raw = body_tracks(loaded, &body_poses, false);
+    if want_usd && !placed.is_empty() {
+        let path = out.join("bodies.usda");
+        weft_exporters::usd::write_bodies(
+            &path,
+            &placed,
+            loaded.scene.fps,
+            &loaded.scene.output.up,
+            1.0 / loaded.scene.output.scale,
+        )?;
+        files.push(path);
+    }
     for (frames, c) in gltf_frames.iter().zip(&loaded.cloths) {
         let times: Vec<f32> = (0..frames.len()).map(|k| (k as f64 * dt) as f32).collect();
         let path = out.join(format!("{}.glb", c.name));
@@ -363,6 +427,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
                 &imported.file_faces,
                 &times,
                 frames,
+                &raw,
                 loaded.scene.output.matrix(),
             )?,
             None => {
@@ -375,19 +440,31 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
                     weld: Some(&imported.file_to_sim),
                     uvs: uvs.as_deref(),
                 };
-                weft_exporters::gltf::write(&path, &mesh, &times, frames)?
+                weft_exporters::gltf::write(&path, &mesh, &times, frames, &placed)?
             }
         }
     }
     if let Some(b) = &world.bodies {
         let path = out.join("bodies.json");
+        let frames_json: Vec<serde_json::Value> = (0..body_poses.len())
+            .map(|f| {
+                serde_json::json!({
+                    "frame": f,
+                    "time": f as f64 * dt,
+                    "bodies": placed.iter().map(|t| serde_json::json!({
+                        "translation": t.translations[f],
+                        "rotation_xyzw": t.rotations[f],
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
         let doc = serde_json::json!({
             "bodies": b.names(&world.colliders),
             "fps": loaded.scene.fps,
             "up": loaded.scene.output.up,
             "units_per_metre": loaded.scene.output.scale,
             "note": "per frame, each body's translation (in the files' units and up axis) and rotation as a unit quaternion (x, y, z, w)",
-            "frames": body_frames,
+            "frames": frames_json,
         });
         weft_exporters::write_atomically(&path, |w| {
             serde_json::to_writer_pretty(&mut *w, &doc).map_err(std::io::Error::other)

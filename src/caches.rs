@@ -158,7 +158,7 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
                 weld: None,
                 uvs: None,
             };
-            weft_exporters::gltf::write(path, &mesh, &cache.times, &cache.frames)?;
+            weft_exporters::gltf::write(path, &mesh, &cache.times, &cache.frames, &[])?;
         }
         "" => {
             let faces =

@@ -233,3 +233,43 @@ fn a_gltf_cloth_is_written_back_into_its_own_file() {
         assert_eq!(root.len(), if up == "y" { 3 } else { 1 });
     }
 }
+
+/// Rigid bodies go to the caches that have nodes: in the GLB as a node with a mesh of the body's
+/// shape and translation/rotation tracks; in USD as a stage of time-sampled xforms; and as JSON.
+#[test]
+fn bodies_are_written_as_animated_nodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut loaded = demo::load("hammock", 8).unwrap();
+    loaded.scene.frames = 12;
+    loaded.scene.output.formats = vec!["gltf".into(), "usd".into()];
+    bake::bake(&loaded, dir.path(), false).unwrap();
+    let raw = weft_importers::gltf::read_raw(&dir.path().join("hammock.glb"))
+        .unwrap()
+        .json;
+    let nodes = raw["nodes"].as_array().unwrap();
+    let ball = nodes
+        .iter()
+        .position(|n| n["name"] == "ball")
+        .expect("a node for the ball");
+    assert!(nodes[ball]["mesh"].is_u64());
+    let channels = raw["animations"][0]["channels"].as_array().unwrap();
+    for path in ["translation", "rotation"] {
+        let c = channels
+            .iter()
+            .find(|c| c["target"]["node"] == ball && c["target"]["path"] == path)
+            .unwrap_or_else(|| panic!("no {path} track for the ball"));
+        let sampler = &raw["animations"][0]["samplers"][c["sampler"].as_u64().unwrap() as usize];
+        let output = &raw["accessors"][sampler["output"].as_u64().unwrap() as usize];
+        assert_eq!(output["count"], 13);
+    }
+    // The cloth still reads back as the cache (the ball's node is not part of it).
+    let cache = caches::read(&dir.path().join("hammock.glb"), 25.0).unwrap();
+    assert_eq!(cache.frames.len(), 13);
+    assert_eq!(cache.vertices, loaded.cloths[0].imported.file_to_sim.len());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("bodies.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["frames"].as_array().unwrap().len(), 13);
+    let usda = std::fs::read_to_string(dir.path().join("bodies.usda")).unwrap();
+    assert!(usda.contains("def Sphere \"shape\"") && usda.contains("xformOp:orient.timeSamples"));
+}

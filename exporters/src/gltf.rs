@@ -16,7 +16,7 @@ use serde_json::{json, Value};
 use weft_importers::GltfLayout;
 
 use crate::obj::welded_vertex_normals;
-use crate::{write_atomically, ExportError};
+use crate::{write_atomically, BodyShape, BodyTrack, ExportError};
 
 /// The largest file GLB can describe (its lengths are 32-bit).
 const GLB_LIMIT: u64 = u32::MAX as u64;
@@ -99,7 +99,12 @@ impl Bin {
         let start = self.bytes.len();
         push_f32s(&mut self.bytes, values.iter().copied());
         let v = self.view(start, target);
-        let width = if kind == "VEC2" { 2 } else { 1 };
+        let width = match kind {
+            "VEC2" => 2,
+            "VEC3" => 3,
+            "VEC4" => 4,
+            _ => 1,
+        };
         let mut a = json!({"bufferView": v, "componentType": 5126, "count": values.len() / width, "type": kind});
         if bounds && !values.is_empty() {
             let lo = values.iter().copied().fold(f32::INFINITY, f32::min);
@@ -142,6 +147,155 @@ fn sub(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<[f32; 3]> {
         .zip(b)
         .map(|(p, r)| [p[0] - r[0], p[1] - r[1], p[2] - r[2]])
         .collect()
+}
+
+/// A triangle mesh of a body's shape: (positions, normals, indices), Y the axis of
+/// cylinders and capsules.
+fn body_mesh(shape: &BodyShape) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<u32>) {
+    let (mut p, mut n, mut idx) = (Vec::new(), Vec::new(), Vec::new());
+    if let BodyShape::Box { half_extents: e } = shape {
+        for axis in 0..3 {
+            for sign in [-1.0f32, 1.0] {
+                let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+                let base = p.len() as u32;
+                for (a, b) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                    let mut q = [0.0f32; 3];
+                    q[axis] = sign * e[axis];
+                    q[u] = a * e[u];
+                    q[v] = b * e[v];
+                    p.push(q);
+                    let mut m = [0.0f32; 3];
+                    m[axis] = sign;
+                    n.push(m);
+                }
+                // Counter-clockwise seen from outside.
+                if sign > 0.0 {
+                    idx.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+                } else {
+                    idx.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+                }
+            }
+        }
+        return (p, n, idx);
+    }
+    // A profile (radius, height, normal radial, normal up) turned about Y.
+    let arc = |centre: f32, r: f32, from: f32, to: f32, steps: usize| -> Vec<[f32; 4]> {
+        (0..=steps)
+            .map(|i| {
+                let t = from + (to - from) * i as f32 / steps as f32;
+                [r * t.cos(), centre + r * t.sin(), t.cos(), t.sin()]
+            })
+            .collect()
+    };
+    let half = std::f32::consts::FRAC_PI_2;
+    let profile: Vec<[f32; 4]> = match *shape {
+        BodyShape::Sphere { radius } => arc(0.0, radius, -half, half, 12),
+        BodyShape::Capsule {
+            radius,
+            half_height,
+        } => {
+            let mut a = arc(-half_height, radius, -half, 0.0, 6);
+            a.extend(arc(half_height, radius, 0.0, half, 6));
+            a
+        }
+        BodyShape::Cylinder {
+            radius,
+            half_height,
+        } => vec![
+            [0.0, -half_height, 0.0, -1.0],
+            [radius, -half_height, 0.0, -1.0],
+            [radius, -half_height, 1.0, 0.0],
+            [radius, half_height, 1.0, 0.0],
+            [radius, half_height, 0.0, 1.0],
+            [0.0, half_height, 0.0, 1.0],
+        ],
+        BodyShape::Box { .. } => unreachable!(),
+    };
+    let segments = 24;
+    for q in &profile {
+        for s in 0..=segments {
+            let a = std::f32::consts::TAU * s as f32 / segments as f32;
+            let (sin, cos) = a.sin_cos();
+            p.push([q[0] * cos, q[1], -q[0] * sin]);
+            n.push([q[2] * cos, q[3], -q[2] * sin]);
+        }
+    }
+    let ring = segments + 1;
+    let area = |a: u32, b: u32, c: u32| {
+        let (a, b, c) = (p[a as usize], p[b as usize], p[c as usize]);
+        let (u, v) = (
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+        );
+        let x = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    };
+    for j in 0..profile.len() as u32 - 1 {
+        for s in 0..segments as u32 {
+            let (a, b) = (j * ring as u32 + s, j * ring as u32 + s + 1);
+            let (c, d) = (a + ring as u32, b + ring as u32);
+            for t in [[a, b, d], [a, d, c]] {
+                if area(t[0], t[1], t[2]) > 1e-12 {
+                    idx.extend(t);
+                }
+            }
+        }
+    }
+    (p, n, idx)
+}
+
+/// Adds every body as a node with a mesh of its shape, animated (translation and rotation at
+/// each keyframe `input`), to `gltf` (its `nodes` and `meshes`), returning the new nodes.
+fn add_bodies(
+    gltf: &mut Value,
+    bin: &mut Bin,
+    bodies: &[BodyTrack],
+    input: usize,
+    samplers: &mut Vec<Value>,
+    channels: &mut Vec<Value>,
+) -> Vec<usize> {
+    let mut added = Vec::new();
+    for b in bodies {
+        let (p, n, idx) = body_mesh(&b.shape);
+        let position = bin.vec3(&p);
+        let normal = bin.vec3(&n);
+        bin.align();
+        let start = bin.bytes.len();
+        for i in &idx {
+            bin.bytes.extend_from_slice(&i.to_le_bytes());
+        }
+        let view = bin.view(start, Some(34963));
+        bin.accessors.push(json!({"bufferView": view, "componentType": 5125, "count": idx.len(), "type": "SCALAR"}));
+        let indices = bin.accessors.len() - 1;
+        if gltf.get("meshes").is_none() {
+            gltf["meshes"] = json!([]);
+        }
+        let meshes = gltf["meshes"].as_array_mut().unwrap();
+        meshes.push(json!({"name": b.name, "primitives": [{"attributes": {"POSITION": position, "NORMAL": normal}, "indices": indices, "mode": 4}]}));
+        let mesh = meshes.len() - 1;
+        let t: Vec<f32> = b.translations.iter().flatten().copied().collect();
+        let r: Vec<f32> = b.rotations.iter().flatten().copied().collect();
+        let translation = bin.floats(&t, "VEC3", None, false);
+        let rotation = bin.floats(&r, "VEC4", None, false);
+        if gltf.get("nodes").is_none() {
+            gltf["nodes"] = json!([]);
+        }
+        let nodes = gltf["nodes"].as_array_mut().unwrap();
+        nodes.push(json!({"name": b.name, "mesh": mesh, "translation": b.translations[0], "rotation": b.rotations[0]}));
+        let node = nodes.len() - 1;
+        for (output, path) in [(translation, "translation"), (rotation, "rotation")] {
+            samplers.push(json!({"input": input, "output": output, "interpolation": "LINEAR"}));
+            channels.push(
+                json!({"sampler": samplers.len() - 1, "target": {"node": node, "path": path}}),
+            );
+        }
+        added.push(node);
+    }
+    added
 }
 
 fn write_glb(path: &Path, gltf: &Value, mut bin: Vec<u8>) -> Result<(), ExportError> {
@@ -192,6 +346,7 @@ pub fn write(
     mesh: &NewMesh,
     times: &[f32],
     frames: &[Vec<[f32; 3]>],
+    bodies: &[BodyTrack],
 ) -> Result<(), ExportError> {
     let fail = |m: String| ExportError::format(path, m);
     let rest = frames
@@ -254,30 +409,45 @@ pub fn write(
     let targets = target_list.len();
     let mut primitive = json!({"attributes": attributes, "indices": indices, "mode": 4});
     let mut gltf_mesh = json!({"name": mesh.name, "primitives": []});
-    let mut animations = json!([]);
+    let (mut samplers, mut channels) = (Vec::new(), Vec::new());
+    let animated = targets > 0 || (!bodies.is_empty() && frames.len() > 1);
+    let input = animated.then(|| bin.floats(times, "SCALAR", None, true));
     if targets > 0 {
         primitive["targets"] = json!(target_list);
         gltf_mesh["weights"] = json!(vec![0.0; targets]);
-        let input = bin.floats(times, "SCALAR", None, true);
         let output = bin.one_hot_weights(frames.len(), targets, 0);
-        animations = json!([{
-            "name": format!("{} cache", mesh.name),
-            "samplers": [{"input": input, "output": output, "interpolation": "LINEAR"}],
-            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]
-        }]);
+        samplers.push(json!({"input": input, "output": output, "interpolation": "LINEAR"}));
+        channels.push(json!({"sampler": 0, "target": {"node": 0, "path": "weights"}}));
     }
     gltf_mesh["primitives"] = json!([primitive]);
-    let gltf = json!({
+    let mut gltf = json!({
         "asset": {"version": "2.0", "generator": "weft"},
         "scene": 0,
-        "scenes": [{"nodes": [0]}],
         "nodes": [{"name": mesh.name, "mesh": 0}],
         "meshes": [gltf_mesh],
-        "animations": animations,
-        "buffers": [{"byteLength": bin.bytes.len()}],
-        "bufferViews": bin.views,
-        "accessors": bin.accessors,
     });
+    let mut roots = vec![0];
+    if let Some(input) = input {
+        roots.extend(add_bodies(
+            &mut gltf,
+            &mut bin,
+            bodies,
+            input,
+            &mut samplers,
+            &mut channels,
+        ));
+    }
+    gltf["scenes"] = json!([{ "nodes": roots }]);
+    if !channels.is_empty() {
+        gltf["animations"] = json!([{
+            "name": format!("{} cache", mesh.name),
+            "samplers": samplers,
+            "channels": channels,
+        }]);
+    }
+    gltf["buffers"] = json!([{"byteLength": bin.bytes.len()}]);
+    gltf["bufferViews"] = json!(bin.views);
+    gltf["accessors"] = json!(bin.accessors);
     write_glb(path, &gltf, bin.bytes)
 }
 
@@ -310,6 +480,7 @@ pub fn write_into(
     faces: &[Vec<u32>],
     times: &[f32],
     frames: &[Vec<[f32; 3]>],
+    bodies: &[BodyTrack],
     place: Option<[f64; 16]>,
 ) -> Result<(), ExportError> {
     let fail = |m: String| ExportError::format(path, m);
@@ -510,6 +681,20 @@ pub fn write_into(
             }
         }
         animations.retain(|a| a["channels"].as_array().is_some_and(|c| !c.is_empty()));
+    }
+    if frames.len() > 1 && !bodies.is_empty() {
+        let added = add_bodies(
+            &mut gltf,
+            &mut bin,
+            bodies,
+            input,
+            &mut samplers,
+            &mut channels,
+        );
+        let scene = gltf["scene"].as_u64().unwrap_or(0) as usize;
+        if let Some(roots) = gltf["scenes"][scene]["nodes"].as_array_mut() {
+            roots.extend(added.into_iter().map(|n| json!(n)));
+        }
     }
     if !channels.is_empty() {
         let animation =

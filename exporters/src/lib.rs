@@ -13,6 +13,25 @@ use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+/// A rigid body as caches show it: its shape (in its own frame; cylinders and capsules stand
+/// along Y) and its pose at every frame of the cache.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BodyTrack {
+    pub name: String,
+    pub shape: BodyShape,
+    pub translations: Vec<[f32; 3]>,
+    /// Unit quaternions (x, y, z, w).
+    pub rotations: Vec<[f32; 4]>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BodyShape {
+    Box { half_extents: [f32; 3] },
+    Sphere { radius: f32 },
+    Cylinder { radius: f32, half_height: f32 },
+    Capsule { radius: f32, half_height: f32 },
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
     #[error("{path}: {source}")]

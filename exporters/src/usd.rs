@@ -214,3 +214,87 @@ mod tests {
         );
     }
 }
+
+/// Writes rigid bodies as a stage of their own (`bodies.usda`): an `Xform` per body with its
+/// `xformOp:translate` and `xformOp:orient` sampled at every frame's time code (from 0), holding a
+/// `Cube`, `Sphere`, `Cylinder` or `Capsule` of the body's size (axis Y).
+pub fn write_bodies(
+    path: &Path,
+    bodies: &[crate::BodyTrack],
+    fps: f64,
+    up: &str,
+    meters_per_unit: f64,
+) -> Result<(), ExportError> {
+    use std::fmt::Write as _;
+    let up = if up.eq_ignore_ascii_case("z") {
+        "Z"
+    } else {
+        "Y"
+    };
+    let frames = bodies.first().map_or(0, |b| b.translations.len());
+    let mut text = format!(
+        "#usda 1.0\n(\n    defaultPrim = \"bodies\"\n    metersPerUnit = {meters_per_unit}\n    upAxis = \"{up}\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = 0\n    endTimeCode = {}\n    doc = \"rigid bodies baked by weft\"\n)\n\ndef Xform \"bodies\"\n{{\n",
+        frames.saturating_sub(1)
+    );
+    for b in bodies {
+        if b.translations.len() != frames || b.rotations.len() != frames {
+            return Err(ExportError::format(
+                path,
+                format!("body `{}`: frames of different counts", b.name),
+            ));
+        }
+        if b.translations
+            .iter()
+            .flatten()
+            .chain(b.rotations.iter().flatten())
+            .any(|c| !c.is_finite())
+        {
+            return Err(ExportError::format(
+                path,
+                format!("body `{}`: refusing to write a non-finite pose", b.name),
+            ));
+        }
+        let _ = writeln!(text, "    def Xform \"{}\"\n    {{", prim_name(&b.name));
+        let _ = writeln!(text, "        float3 xformOp:translate.timeSamples = {{");
+        for (k, t) in b.translations.iter().enumerate() {
+            let _ = writeln!(
+                text,
+                "            {k}: ({:?}, {:?}, {:?}),",
+                t[0], t[1], t[2]
+            );
+        }
+        let _ = writeln!(
+            text,
+            "        }}\n        quatf xformOp:orient.timeSamples = {{"
+        );
+        for (k, q) in b.rotations.iter().enumerate() {
+            // USD writes the real part first.
+            let _ = writeln!(
+                text,
+                "            {k}: ({:?}, {:?}, {:?}, {:?}),",
+                q[3], q[0], q[1], q[2]
+            );
+        }
+        let _ = writeln!(text, "        }}\n        uniform token[] xformOpOrder = [\"xformOp:translate\", \"xformOp:orient\"]");
+        let shape = match b.shape {
+            crate::BodyShape::Box { half_extents: e } => format!(
+                "def Cube \"shape\"\n        {{\n            double size = 1\n            float3 xformOp:scale = ({:?}, {:?}, {:?})\n            uniform token[] xformOpOrder = [\"xformOp:scale\"]\n        }}",
+                2.0 * e[0], 2.0 * e[1], 2.0 * e[2]
+            ),
+            crate::BodyShape::Sphere { radius } => format!(
+                "def Sphere \"shape\"\n        {{\n            double radius = {radius:?}\n        }}"
+            ),
+            crate::BodyShape::Cylinder { radius, half_height } => format!(
+                "def Cylinder \"shape\"\n        {{\n            uniform token axis = \"Y\"\n            double height = {:?}\n            double radius = {radius:?}\n        }}",
+                2.0 * half_height
+            ),
+            crate::BodyShape::Capsule { radius, half_height } => format!(
+                "def Capsule \"shape\"\n        {{\n            uniform token axis = \"Y\"\n            double height = {:?}\n            double radius = {radius:?}\n        }}",
+                2.0 * half_height
+            ),
+        };
+        let _ = writeln!(text, "        {shape}\n    }}");
+    }
+    text.push_str("}\n");
+    crate::write_atomically(path, |w| w.write_all(text.as_bytes()))
+}
