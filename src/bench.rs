@@ -202,3 +202,73 @@ pub fn export(n: usize, frames: usize, dir: &std::path::Path) -> anyhow::Result<
     }
     Ok(out)
 }
+
+/// The tablecloth's tabletop as a fixed rapier rigid body instead of a static collider: the
+/// same contact, with the two-way coupling running (to time what it costs).
+pub fn make_table_rigid(scene: &mut crate::scene::Scene) {
+    let top = scene.colliders.remove(0);
+    scene.bodies.push(crate::scene::BodySpec {
+        name: top.name,
+        shape: top.shape,
+        radius: top.radius,
+        half_height: top.half_height,
+        half_extents: top.half_extents,
+        translation: top.translation,
+        rotation: top.rotation,
+        velocity: [0.0; 3],
+        angular_velocity: [0.0; 3],
+        density: 1000.0,
+        friction: top.friction.unwrap_or(0.8),
+        restitution: 0.0,
+        dynamic: false,
+    });
+}
+
+/// One demo scene's run: time and work per frame.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneResult {
+    pub scene: String,
+    pub subdivisions: usize,
+    pub vertices: usize,
+    pub frames: usize,
+    pub wall_s: f64,
+    pub ms_per_frame: f64,
+    /// Particle and edge contacts (and continuous-pass impacts) per frame, summed over substeps.
+    pub contacts_per_frame: f64,
+    pub rigid_body_steps: usize,
+    pub self_collision_pairs_per_frame: f64,
+}
+
+/// Runs demo `name` at `n` subdivisions (simulation only).
+pub fn scene(
+    name: &str,
+    n: usize,
+    configure: impl FnOnce(&mut crate::scene::Scene),
+) -> anyhow::Result<SceneResult> {
+    let (mut scene, mesh) = demo::scene_and_mesh(name, n)?;
+    configure(&mut scene);
+    let loaded = scene.build(vec![mesh])?;
+    let mut world = bake::world(&loaded);
+    let frames = loaded.scene.frames;
+    let dt = 1.0 / loaded.scene.fps;
+    let (mut contacts, mut rigid, mut pairs) = (0, 0, 0);
+    let t = Instant::now();
+    for _ in 0..frames {
+        let s = world.step_frame(dt)?;
+        contacts += s.work.contacts;
+        rigid += s.rigid_body_steps;
+        pairs += s.self_collision_pairs;
+    }
+    let wall = t.elapsed().as_secs_f64();
+    Ok(SceneResult {
+        scene: name.into(),
+        subdivisions: n,
+        vertices: world.cloths[0].model.particle_count(),
+        frames,
+        wall_s: wall,
+        ms_per_frame: wall * 1000.0 / frames as f64,
+        contacts_per_frame: contacts as f64 / frames as f64,
+        rigid_body_steps: rigid,
+        self_collision_pairs_per_frame: pairs as f64 / frames as f64,
+    })
+}

@@ -212,8 +212,8 @@ struct BakeArgs {
 
 #[derive(Args)]
 struct BenchArgs {
-    /// What to time: `tablecloth` (the simulation) or `export` (every cache writer, on the
-    /// tablecloth grid with synthetic frames).
+    /// What to time: `tablecloth` (the simulation), `scenes` (every demo: time and contacts
+    /// per frame) or `export` (every cache writer, on the tablecloth grid with synthetic frames).
     #[arg(default_value = "tablecloth")]
     scene: String,
     /// Frames written per format (`export` only).
@@ -222,6 +222,12 @@ struct BenchArgs {
     /// Folder for the files `export` writes (default: a temporary folder, removed after).
     #[arg(long)]
     keep: Option<PathBuf>,
+    /// tablecloth: turn self-collision on (to time what it costs).
+    #[arg(long)]
+    self_collision: bool,
+    /// tablecloth: make the tabletop a (fixed) rapier rigid body, so the coupling runs.
+    #[arg(long)]
+    rigid_table: bool,
     /// Comma-separated subdivisions.
     #[arg(long, value_delimiter = ',', default_value = "20,40,80")]
     subdivisions: Vec<usize>,
@@ -403,9 +409,37 @@ fn bench_command(a: BenchArgs) -> Result<()> {
     if a.scene == "export" {
         return bench_export(&a);
     }
+    if a.scene == "scenes" {
+        if !a.json {
+            println!(
+                "{:>12} {:>4} {:>7} {:>9} {:>10} {:>10} {:>10}",
+                "scene", "N", "verts", "ms/frame", "contacts", "rigid", "self"
+            );
+        }
+        for name in weft::demo::NAMES {
+            let r = bench::scene(name, a.subdivisions[0], |s| {
+                let _ = a.solver.apply(s);
+            })?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{:>12} {:>4} {:>7} {:>9.2} {:>10.1} {:>10} {:>10.1}",
+                    r.scene,
+                    r.subdivisions,
+                    r.vertices,
+                    r.ms_per_frame,
+                    r.contacts_per_frame,
+                    r.rigid_body_steps,
+                    r.self_collision_pairs_per_frame
+                );
+            }
+        }
+        return Ok(());
+    }
     if a.scene != "tablecloth" {
         bail!(
-            "unknown benchmark `{}` (known: tablecloth, export)",
+            "unknown benchmark `{}` (known: tablecloth, scenes, export)",
             a.scene
         );
     }
@@ -429,7 +463,15 @@ fn bench_command(a: BenchArgs) -> Result<()> {
     }
     for &n in &a.subdivisions {
         let mut err = None;
-        let r = bench::tablecloth(n, |s| err = a.solver.apply(s).err())?;
+        let r = bench::tablecloth(n, |s| {
+            err = a.solver.apply(s).err();
+            if a.self_collision {
+                s.cloths[0].self_collision = true;
+            }
+            if a.rigid_table {
+                bench::make_table_rigid(s);
+            }
+        })?;
         if let Some(e) = err {
             return Err(e);
         }

@@ -217,6 +217,14 @@ impl Collider {
         self
     }
 
+    /// Whether anything in the box `lo`–`hi` can come within `margin` of the shape (the broad
+    /// phase: a collider the cloth cannot reach costs one test a substep).
+    pub fn may_reach(&self, lo: &Vec3, hi: &Vec3, margin: f64) -> bool {
+        let m = margin as f32;
+        let (a, b) = (self.aabb.mins, self.aabb.maxs);
+        (0..3).all(|k| hi[k] as f32 >= a[k] - m && lo[k] as f32 <= b[k] + m)
+    }
+
     /// Whether a point can be within `margin` of the surface (a bounding-box test, the broad phase).
     #[inline]
     pub fn may_touch(&self, p: &Vec3, margin: f64) -> bool {
@@ -310,8 +318,15 @@ pub fn resolve_contacts(
     mut reactions: Option<&mut [crate::contact::Reaction]>,
 ) -> usize {
     let mut contacts = 0;
+    if colliders.is_empty() {
+        return 0;
+    }
+    let (lo, hi) = bounds(previous.iter().chain(positions.iter()));
     for (ci, c) in colliders.iter().enumerate() {
         let gap = cloth_thickness + c.thickness;
+        if !c.may_reach(&lo, &hi, gap) {
+            continue;
+        }
         let mu = c.friction.unwrap_or(cloth_friction);
         for (i, (((x, v), &pin), x0)) in positions
             .iter_mut()
@@ -373,6 +388,14 @@ pub fn resolve_contacts(
         }
     }
     contacts
+}
+
+/// The bounding box of some points.
+pub fn bounds<'a>(points: impl Iterator<Item = &'a Vec3>) -> (Vec3, Vec3) {
+    points.fold(
+        (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    )
 }
 
 impl Collider {

@@ -122,8 +122,12 @@ impl Contacts {
         let springs = &model.stretch;
         // An edge stretched by half still reaches this far from its ends.
         let longest = model.longest_edge * 1.5;
+        let (lo, hi) = crate::collider::bounds(x.iter());
         for (ci, c) in colliders.iter().enumerate() {
             let gap = material.thickness + c.thickness;
+            if !c.may_reach(&lo, &hi, gap + longest) {
+                continue;
+            }
             let mu = c.friction.unwrap_or(material.friction);
             let mut near_any = false;
             for (i, p) in x.iter().enumerate() {

@@ -1,0 +1,66 @@
+"""Opt-in real-reader check (WEFT_CI_BPY=1 .ci/run): Blender's own importers, through the `bpy`
+module, read a weft bake. The rest OBJ is imported and driven by the PC2 and the MDD cache through
+Blender's Mesh Cache modifier, the GLB is imported with its shape-key animation, and at every
+frame the mesh Blender evaluates must equal the PC2 cache (float32 to 1e-5 of the extent).
+
+    python tests/blender_check.py BAKE NAME      # BAKE/NAME_rest.obj, NAME.pc2, NAME.mdd, NAME.glb
+"""
+import struct
+import sys
+
+import bpy
+
+bake, name = sys.argv[1], sys.argv[2]
+with open(f"{bake}/{name}.pc2", "rb") as f:
+    data = f.read()
+magic, version, vertices, start, rate, samples = struct.unpack("<12siiffi", data[:32])
+assert magic == b"POINTCACHE2\0"
+cache = struct.unpack(f"<{vertices * samples * 3}f", data[32:])
+extent = max(abs(c) for c in cache) or 1.0
+
+
+def frame(s):
+    return [cache[(s * vertices + v) * 3:(s * vertices + v) * 3 + 3] for v in range(vertices)]
+
+
+def evaluated(obj, convert=lambda p: p):
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    mesh = obj.evaluated_get(depsgraph).to_mesh()
+    world = obj.matrix_world
+    points = [convert(tuple(world @ v.co)) for v in mesh.vertices]
+    obj.evaluated_get(depsgraph).to_mesh_clear()
+    return points
+
+
+def compare(label, obj, convert=lambda p: p):
+    worst = 0.0
+    for s in range(samples):
+        bpy.context.scene.frame_set(s)
+        got = evaluated(obj, convert)
+        assert len(got) == vertices, f"{label}: {len(got)} vertices, the cache has {vertices}"
+        want = frame(s)
+        worst = max(worst, max(abs(g[k] - w[k]) for g, w in zip(got, want) for k in range(3)))
+    assert worst <= 1e-5 * extent, f"{label}: Blender's mesh is {worst} from the cache"
+    print(f"  {label}: {samples} frames equal the PC2 cache (worst {worst:.2e})")
+
+
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene.frame_start, scene.frame_end = 0, samples - 1
+# No axis conversion: Blender's coordinates are the file's.
+bpy.ops.wm.obj_import(filepath=f"{bake}/{name}_rest.obj", forward_axis="Y", up_axis="Z")
+rest = bpy.context.selected_objects[0]
+for fmt in ("PC2", "MDD"):
+    mod = rest.modifiers.new(fmt, "MESH_CACHE")
+    mod.cache_format = fmt
+    mod.filepath = f"{bake}/{name}.{fmt.lower()}"
+    mod.forward_axis, mod.up_axis = "POS_Y", "POS_Z"
+    mod.frame_start = 0.0
+    compare(f"Mesh Cache modifier, {fmt}", rest)
+    rest.modifiers.remove(mod)
+
+# glTF: Blender turns Y-up into Z-up, (x, y, z) → (x, −z, y); turn it back.
+bpy.ops.import_scene.gltf(filepath=f"{bake}/{name}.glb")
+glb = next(o for o in bpy.context.scene.objects if o.type == "MESH" and o is not rest and o.data.shape_keys)
+compare("glTF importer, shape keys", glb, lambda p: (p[0], p[2], -p[1]))
+print(f"Blender {bpy.app.version_string} read {bake}/{name}.*")
