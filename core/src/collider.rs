@@ -241,7 +241,12 @@ impl Collider {
 
     /// Signed distance from the surface (negative inside) and the outward normal there.
     pub fn signed_distance(&self, p: &Vec3) -> (f64, Vec3) {
-        let local = self.pose.inverse_transform_point(to_parry(p));
+        self.signed_distance_in(&self.pose, p)
+    }
+
+    /// `signed_distance` with the shape at `pose`.
+    fn signed_distance_in(&self, pose: &Pose, p: &Vec3) -> (f64, Vec3) {
+        let local = pose.inverse_transform_point(to_parry(p));
         let (proj, feature) = self.parry.project_local_point_and_get_feature(local);
         let offset = from_parry(local) - from_parry(proj.point);
         let d = offset.norm();
@@ -258,7 +263,7 @@ impl Collider {
                 .map(from_parry)
                 .unwrap_or_else(|| from_parry(local).try_normalize(1e-12).unwrap_or(Vec3::y()))
         };
-        let normal = from_parry(self.pose.rotation * to_parry(&local_normal));
+        let normal = from_parry(pose.rotation * to_parry(&local_normal));
         (if proj.is_inside { -d } else { d }, normal)
     }
 }
@@ -399,10 +404,11 @@ pub fn bounds<'a>(points: impl Iterator<Item = &'a Vec3>) -> (Vec3, Vec3) {
 }
 
 impl Collider {
-    /// Whether `p` was outside the shape where it stood at the step's start.
+    /// Whether `p` was outside the shape (or on it) where it stood at the step's start, by the
+    /// same projection as `signed_distance` (parry's containment test disagrees with it on some
+    /// boundary points, and such a particle must not be sent through to a far face).
     fn was_outside(&self, p: &Vec3) -> bool {
-        let local = self.previous_pose.inverse_transform_point(to_parry(p));
-        !self.parry.contains_local_point(local)
+        self.signed_distance_in(&self.previous_pose, p).0 >= 0.0
     }
 
     /// Signed distance and normal of a particle at `p` from a collider that may have moved over
@@ -420,8 +426,10 @@ impl Collider {
         }
     }
 
-    /// Where a particle moving `from → to` crossed the shape during the step although it ended
-    /// outside (it went through a thin part), with the normal of the face it crossed.
+    /// Where a particle moving `from → to` went through the shape during the step although it
+    /// ended outside (a thin plate, a fast paddle), with the normal of the face it entered. A
+    /// path that only clips an edge or corner (it leaves through a face at an angle to the one it
+    /// entered, as a particle sliding over a rim does) is not a crossing.
     fn crossed(&self, from: &Vec3, to: &Vec3, distance: f64) -> Option<(Vec3, Vec3)> {
         // The path (in the shape's frame) cannot reach the shape if it is shorter than the
         // distance from its end to the surface.
@@ -430,7 +438,12 @@ impl Collider {
         if ((b - a).length() as f64) < distance || !self.was_outside(from) {
             return None;
         }
-        self.first_hit(from, to)
+        let entry = self.first_hit(from, to)?;
+        let back = self
+            .parry
+            .cast_local_ray_and_get_normal(&Ray::new(b, a - b), 1.0, true)?;
+        let exit = from_parry(self.pose.rotation * back.normal);
+        (entry.1.dot(&exit) < -0.5).then_some(entry)
     }
 
     /// Whether the path `from → to` can come within `margin` of the shape (bounding boxes).
