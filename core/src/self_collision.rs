@@ -26,6 +26,11 @@ pub struct SelfCollision {
     pub pairs: usize,
     /// Positions at the substep's start.
     start: Vec<Vec3>,
+    /// Each particle's mesh neighbours (CSR: `neighbours[first[i]..first[i + 1]]`, sorted): a
+    /// triangle touching one of them is too close in the mesh to collide with it (in a crease the
+    /// two sides are closer than the thickness by construction, and bending keeps them apart).
+    first: Vec<u32>,
+    neighbours: Vec<u32>,
 }
 
 fn key(c: [i64; 3]) -> u64 {
@@ -73,6 +78,31 @@ fn closest_weights(p: &Vec3, a: &Vec3, b: &Vec3, c: &Vec3) -> [f64; 3] {
 }
 
 impl SelfCollision {
+    fn build_neighbours(&mut self, model: &ClothModel) {
+        let n = model.particle_count();
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for e in 0..model.stretch.len() {
+            let (a, b) = (model.stretch.a[e], model.stretch.b[e]);
+            lists[a as usize].push(b);
+            lists[b as usize].push(a);
+        }
+        self.first.clear();
+        self.neighbours.clear();
+        self.first.push(0);
+        for mut l in lists {
+            l.sort_unstable();
+            l.dedup();
+            self.neighbours.extend(l);
+            self.first.push(self.neighbours.len() as u32);
+        }
+    }
+
+    fn near_in_mesh(&self, p: usize, tri: &[u32; 3]) -> bool {
+        let around = &self.neighbours[self.first[p] as usize..self.first[p + 1] as usize];
+        tri.iter()
+            .any(|&v| v as usize == p || around.binary_search(&v).is_ok())
+    }
+
     /// Remembers the positions at the substep's start.
     pub fn begin(&mut self, state: &ClothState) {
         self.start.clear();
@@ -101,7 +131,7 @@ impl SelfCollision {
             let t = self.cells[at].1 as usize;
             at += 1;
             let tri = model.triangles[t];
-            if tri.contains(&(p as u32)) {
+            if self.near_in_mesh(p, &tri) {
                 continue;
             }
             let [a, b, c] = tri.map(|v| v as usize);
@@ -160,6 +190,9 @@ impl SelfCollision {
     /// Pushes apart every particle and triangle closer than the cloth's thickness (or that
     /// crossed during the substep). Returns the pairs resolved.
     pub fn resolve(&mut self, model: &ClothModel, state: &mut ClothState) -> usize {
+        if self.first.len() != model.particle_count() + 1 {
+            self.build_neighbours(model);
+        }
         let h = model.material.thickness.max(1e-4);
         let cell = (model.longest_edge * 1.5).max(4.0 * h);
         let coord = |p: &Vec3| -> [i64; 3] {
