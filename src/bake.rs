@@ -306,6 +306,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             if let Some(l) = &c.imported.obj_layout {
                 w.texture_coordinates(&l.texcoords, &l.face_texcoords);
             }
+            w.with_normals(&c.imported.file_faces, &c.imported.file_to_sim)?;
             w.write_frame(0, &rest)?;
             usd.push(w);
             files.push(path);

@@ -47,6 +47,9 @@ def compare(label, obj, convert=lambda p: p):
 bpy.ops.wm.read_factory_settings(use_empty=True)
 scene = bpy.context.scene
 scene.frame_start, scene.frame_end = 0, samples - 1
+# The cache's frames are at 1/fps s (the PC2 header counts frames; the bake's fps is 25 unless
+# given as the third argument); the glTF importer places keys at time × fps.
+scene.render.fps = int(sys.argv[3]) if len(sys.argv) > 3 else 25
 # No axis conversion: Blender's coordinates are the file's.
 bpy.ops.wm.obj_import(filepath=f"{bake}/{name}_rest.obj", forward_axis="Y", up_axis="Z")
 rest = bpy.context.selected_objects[0]
@@ -63,4 +66,13 @@ for fmt in ("PC2", "MDD"):
 bpy.ops.import_scene.gltf(filepath=f"{bake}/{name}.glb")
 glb = next(o for o in bpy.context.scene.objects if o.type == "MESH" and o is not rest and o.data.shape_keys)
 compare("glTF importer, shape keys", glb, lambda p: (p[0], p[2], -p[1]))
+# USD: the stage's Mesh, its points read by the Mesh Sequence Cache modifier; Blender turns a Y-up
+# stage into Z-up.
+import os
+
+if os.path.exists(f"{bake}/{name}.usda"):
+    before = set(bpy.context.scene.objects)
+    bpy.ops.wm.usd_import(filepath=f"{bake}/{name}.usda")
+    usd = next(o for o in bpy.context.scene.objects if o not in before and o.type == "MESH")
+    compare("USD importer, time-sampled points", usd, lambda p: (p[0], p[2], -p[1]))
 print(f"Blender {bpy.app.version_string} read {bake}/{name}.*")

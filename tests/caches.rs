@@ -43,24 +43,42 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
             assert!((p.x as f32 - q[0]).abs() < 1e-6 && (p.y as f32 - q[1]).abs() < 1e-6);
         }
     }
-    // Round trips between formats are exact.
+    // Conversion between every pair of formats is lossless in float32 (GLB: within 1e-6 m, it
+    // stores displacements from rest).
     let rest = weft_importers::load(&out.join("tablecloth_rest.obj")).unwrap();
-    for (from, to) in [
-        ("tablecloth.pc2", "a.mdd"),
-        ("tablecloth.mdd", "b.pc2"),
-        ("tablecloth.pc2", "c.usda"),
-        ("c.usda", "d.mdd"),
-        ("tablecloth.pc2", "e.glb"),
-        ("tablecloth.pc2", "f.xml"),
-        ("f.xml", "g.mdd"),
-    ] {
-        let c = caches::read(&out.join(from), 25.0).unwrap();
-        caches::write(&out.join(to), &c, 25.0, Some(&rest.file_faces)).unwrap();
-        assert_eq!(
-            caches::read(&out.join(to), 25.0).unwrap(),
-            c,
-            "{from} → {to}"
-        );
+    let formats = ["pc2", "mdd", "xml", "usda", "glb"];
+    for from in formats {
+        let source = caches::read(&out.join(format!("tablecloth.{from}")), 25.0).unwrap();
+        for to in formats {
+            let path = out.join(format!("from_{from}.{to}"));
+            caches::write(&path, &source, 25.0, Some(&rest.file_faces)).unwrap();
+            let back = caches::read(&path, 25.0).unwrap();
+            assert_eq!(
+                (back.vertices, back.frames.len()),
+                (source.vertices, source.frames.len())
+            );
+            for (a, b) in back.times.iter().zip(&source.times) {
+                assert!((a - b).abs() < 1e-6, "{from} → {to}: times {a} vs {b}");
+            }
+            for (a, b) in back
+                .frames
+                .iter()
+                .flatten()
+                .zip(source.frames.iter().flatten())
+            {
+                for k in 0..3 {
+                    let tolerance = if from == "glb" || to == "glb" {
+                        1e-6
+                    } else {
+                        0.0
+                    };
+                    assert!(
+                        (a[k] - b[k]).abs() <= tolerance,
+                        "{from} → {to}: {a:?} vs {b:?}"
+                    );
+                }
+            }
+        }
     }
     // An OBJ sequence needs the rest mesh's faces.
     let err = caches::write(&out.join("seq"), &pc2, 25.0, None).unwrap_err();

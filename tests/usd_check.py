@@ -42,6 +42,16 @@ for s, code in enumerate(codes):
             ulp = math.ulp(struct.unpack("<f", struct.pack("<f", ours))[0]) * 2 ** 29 if ours else 1e-45
             worst_ulps = max(worst_ulps, abs(theirs - ours) / ulp)
 assert worst_ulps <= 1.0, f"points differ by {worst_ulps} ulp"
+normals = mesh.GetNormalsAttr()
+shading = "no normals"
+if normals.HasAuthoredValue() or normals.GetTimeSamples():
+    assert mesh.GetNormalsInterpolation() == UsdGeom.Tokens.vertex, mesh.GetNormalsInterpolation()
+    assert len(normals.GetTimeSamples()) == samples, len(normals.GetTimeSamples())
+    for code in normals.GetTimeSamples():
+        n = normals.Get(code)
+        assert len(n) == vertices
+        assert all(abs(math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) - 1) < 1e-5 for v in n)
+    shading = "unit vertex normals at every time code"
 st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
 uv = "no texture coordinates"
 if st:
@@ -50,5 +60,5 @@ if st:
     uv = f"{len(st.Get())} face-varying texture coordinates"
 print(
     f"usd-core {'.'.join(map(str, Usd.GetVersion()))} read {usda}: {samples} time samples of "
-    f"{vertices} points at {fps:g} fps equal the PC2 cache (worst {worst_ulps:g} ulp), {uv}"
+    f"{vertices} points at {fps:g} fps equal the PC2 cache (worst {worst_ulps:g} ulp), {uv}, {shading}"
 )

@@ -18,6 +18,16 @@ pub struct UsdWriter {
     frames: usize,
     /// `primvars:st` lines, written after the points.
     texture: Option<String>,
+    /// Per-frame normals, streamed to a side file and appended after the points: the faces, the
+    /// weld map (copies along a seam share a normal), the file and its path.
+    normals: Option<Normals>,
+}
+
+struct Normals {
+    faces: Vec<Vec<u32>>,
+    weld: Vec<u32>,
+    path: PathBuf,
+    file: BufWriter<File>,
 }
 
 /// A valid USD prim name from `name` (letters, digits and `_`, not starting with a digit).
@@ -74,7 +84,23 @@ impl UsdWriter {
             vertices,
             frames: 0,
             texture: None,
+            normals: None,
         })
+    }
+
+    /// Also writes vertex normals, recomputed every frame (area-weighted, shared by the copies
+    /// `weld` maps to one particle), as time-sampled `normals`.
+    pub fn with_normals(&mut self, faces: &[Vec<u32>], weld: &[u32]) -> Result<(), ExportError> {
+        let mut path = self.tmp.clone();
+        path.set_extension("normals.tmp");
+        let file = BufWriter::new(File::create(&path).map_err(|e| ExportError::io(&self.path, e))?);
+        self.normals = Some(Normals {
+            faces: faces.to_vec(),
+            weld: weld.to_vec(),
+            path,
+            file,
+        });
+        Ok(())
     }
 
     /// Adds texture coordinates as `primvars:st`, face-varying (one index per face corner, in
@@ -112,6 +138,16 @@ impl UsdWriter {
         );
         writeln!(self.file, "            {time_code}: [{points}],")
             .map_err(|e| ExportError::io(&self.path, e))?;
+        if let Some(n) = &mut self.normals {
+            let normals = crate::obj::welded_vertex_normals(positions, &n.faces, Some(&n.weld));
+            let text = list(
+                normals
+                    .iter()
+                    .map(|p| format!("({}, {}, {})", p[0], p[1], p[2])),
+            );
+            writeln!(n.file, "            {time_code}: [{text}],")
+                .map_err(|e| ExportError::io(&self.path, e))?;
+        }
         self.frames += 1;
         Ok(())
     }
@@ -123,10 +159,23 @@ impl UsdWriter {
             tmp,
             mut file,
             texture,
+            normals,
             ..
         } = self;
+        let side = normals.as_ref().map(|n| n.path.clone());
         let done = (|| {
             file.write_all(b"        }\n")?;
+            if let Some(n) = normals {
+                drop(n.file.into_inner().map_err(|e| e.into_error())?);
+                file.write_all(
+                    b"        normal3f[] normals (\n            interpolation = \"vertex\"\n        )\n        normal3f[] normals.timeSamples = {\n",
+                )?;
+                std::io::copy(
+                    &mut std::io::BufReader::new(File::open(&n.path)?),
+                    &mut file,
+                )?;
+                file.write_all(b"        }\n")?;
+            }
             if let Some(t) = &texture {
                 file.write_all(t.as_bytes())?;
             }
@@ -134,6 +183,9 @@ impl UsdWriter {
             file.into_inner().map_err(|e| e.into_error())?.sync_all()?;
             std::fs::rename(&tmp, &path)
         })();
+        if let Some(side) = side {
+            let _ = std::fs::remove_file(side);
+        }
         done.map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
             ExportError::io(&path, e)
