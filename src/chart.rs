@@ -212,7 +212,7 @@ pub fn write(points: &[ChartPoint], dir: &Path, name: &str) -> Result<Vec<PathBu
 }
 
 /// A picture drawn the same way on any plotters backend.
-pub(crate) trait Plot {
+pub trait Plot {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
     where
         DB::ErrorType: 'static;
@@ -220,7 +220,7 @@ pub(crate) trait Plot {
 
 /// Draws `plot` as an SVG and a PNG of `size` pixels, each under a temporary name renamed into
 /// place when complete.
-pub(crate) fn save_plot(plot: &impl Plot, size: (u32, u32), svg: &Path, png: &Path) -> Result<()> {
+pub fn save_plot(plot: &impl Plot, size: (u32, u32), svg: &Path, png: &Path) -> Result<()> {
     let present = |e: String| anyhow::anyhow!("{e}");
     let tmp = weft_exporters::temporary_path(svg);
     {
@@ -257,7 +257,7 @@ impl Plot for ChartPlot<'_> {
 
 /// Registers a system sans-serif font for the chart's text; without one the chart is drawn
 /// without labels.
-pub(crate) fn fonts_available() -> bool {
+pub fn fonts_available() -> bool {
     static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *FONT.get_or_init(|| {
         let candidates = [

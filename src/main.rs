@@ -34,19 +34,26 @@ enum Command {
     Convert(ConvertArgs),
     /// List the material presets, or show one with its units and sources.
     Presets(PresetsArgs),
-    /// Run a textile test on a preset: `cantilever` (Peirce / ASTM D1388).
+    /// Run a textile test on a preset: `cantilever` (Peirce / ASTM D1388) or `cusick` (the
+    /// drapemeter, BS 5058 / ISO 9073-9).
     TestFabric(TestFabricArgs),
 }
 
 #[derive(Args)]
 struct TestFabricArgs {
-    /// The test: cantilever.
+    /// The test: cantilever or cusick.
     test: String,
     /// The preset to test.
     preset: String,
-    /// Elements along the strip.
+    /// cantilever: elements along the strip.
     #[arg(long, default_value_t = 40)]
     segments: usize,
+    /// cusick: rings of the specimen's mesh (about 1 + π r (r + 1) particles).
+    #[arg(long, default_value_t = 24)]
+    rings: usize,
+    /// cusick: folder for the top view of the shadow (cusick_PRESET.svg and .png).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -629,7 +636,36 @@ fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
                 );
             }
         }
-        other => bail!("unknown textile test `{other}` (known: cantilever)"),
+        "cusick" => {
+            let (r, x, triangles) = weft::textile::cusick(&preset, &Default::default(), a.rings)?;
+            if let Some(dir) = &a.output {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+                let picture = weft::textile::CusickPicture {
+                    positions: &x,
+                    triangles: &triangles,
+                    title: format!(
+                        "{}: drape coefficient {:.1} %, {} nodes",
+                        r.preset, r.drape_coefficient, r.nodes
+                    ),
+                };
+                let (svg, png) = (
+                    dir.join(format!("cusick_{}.svg", r.preset)),
+                    dir.join(format!("cusick_{}.png", r.preset)),
+                );
+                weft::chart::save_plot(&picture, (600, 600), &svg, &png)?;
+                eprintln!("wrote {} and {}", svg.display(), png.display());
+            }
+            if a.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{}: drape coefficient {:.1} %, {} nodes ({} rings, {} particles; final speed {:.3} m/s)",
+                    r.preset, r.drape_coefficient, r.nodes, r.rings, r.particles, r.final_speed
+                );
+            }
+        }
+        other => bail!("unknown textile test `{other}` (known: cantilever, cusick)"),
     }
     Ok(())
 }

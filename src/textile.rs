@@ -1,4 +1,5 @@
-//! The textile industry's own tests, simulated on a preset: the Peirce / ASTM D1388 cantilever.
+//! The textile industry's own tests, simulated on a preset: the Peirce / ASTM D1388 cantilever
+//! and the Cusick drapemeter.
 //! A strip is pushed over an edge until its tip's chord falls 41.5° below the horizontal; then
 //! the bending length is c = l (cos(θ/2) / (8 tan θ))^{1/3} (≈ l/2) and the flexural rigidity
 //! G = W c³ (W the weight per area). The overhang is found twice: by simulating the strip
@@ -104,4 +105,340 @@ pub fn cantilever(
         preset_bending_nm: b,
         relative_error: (overhang - elastica).abs() / elastica,
     })
+}
+
+/// The Cusick drapemeter (BS 5058, ISO 9073-9): a 30 cm circular specimen rests on an 18 cm disc
+/// (clamped between two), drapes under its own weight, and its shadow is measured from above.
+pub const CUSICK_SPECIMEN_RADIUS: f64 = 0.15;
+pub const CUSICK_DISC_RADIUS: f64 = 0.09;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CusickTest {
+    pub preset: String,
+    /// Rings of the specimen's mesh (its resolution) and its particles.
+    pub rings: usize,
+    pub particles: usize,
+    /// The seed's Formula 1: (A_shadow − A_disc) / (A_specimen − A_disc) × 100 %.
+    pub drape_coefficient: f64,
+    /// Folds (nodes) around the edge: maxima of the shadow's radius with angle.
+    pub nodes: usize,
+    /// The shadow's radius every degree, m (for plots).
+    pub profile_m: Vec<f64>,
+    /// Largest particle speed at the end, m/s (how settled the specimen is).
+    pub final_speed: f64,
+    /// Linear-solver iterations over the run (the work it took).
+    pub linear_iterations: usize,
+}
+
+/// A disc of radius `r` in concentric rings: ring k (k = 1..=rings) has round(2π k) particles,
+/// so the triangles are near-equilateral at every radius, and each ring is turned by the golden
+/// angle from the last so that no direction is favoured (a mesh with six-fold symmetry drapes
+/// into six folds whatever the fabric). Centre at the origin, in the XZ plane at height `y`,
+/// facing +Y.
+pub fn disc_mesh(r: f64, rings: usize, y: f64) -> weft_core::TriMesh {
+    let count = |k: usize| {
+        if k == 0 {
+            1
+        } else {
+            (std::f64::consts::TAU * k as f64).round() as usize
+        }
+    };
+    let phase = |k: usize| (k as f64 * 0.618_033_988_749_895).fract();
+    // Angle of particle j of ring k, in turns (0..1).
+    let angle = |k: usize, j: usize| (j as f64 / count(k) as f64 + phase(k)).fract();
+    let mut positions = vec![weft_core::Vec3::new(0.0, y, 0.0)];
+    let mut uvs = vec![[0.5, 0.5]];
+    let mut first = vec![0usize];
+    for k in 1..=rings {
+        first.push(positions.len());
+        let radius = r * k as f64 / rings as f64;
+        for j in 0..count(k) {
+            let a = std::f64::consts::TAU * angle(k, j);
+            positions.push(weft_core::Vec3::new(radius * a.cos(), y, -radius * a.sin()));
+            uvs.push([
+                0.5 + 0.5 * radius / r * a.cos(),
+                0.5 + 0.5 * radius / r * a.sin(),
+            ]);
+        }
+    }
+    let mut triangles = Vec::new();
+    for k in 1..=rings {
+        let (inner, outer) = (count(k - 1), count(k));
+        let (i0, o0) = (first[k - 1], first[k]);
+        // Both rings walked from their particle nearest angle 0, in angle order.
+        let start = |k: usize| {
+            let n = count(k);
+            (0..n)
+                .min_by(|&a, &b| angle(k, a).total_cmp(&angle(k, b)))
+                .unwrap()
+        };
+        let (si, so) = (start(k - 1), start(k));
+        let turn = |k: usize, s: usize, step: usize| {
+            let n = count(k);
+            let j = (s + step) % n;
+            // Unwrapped angle: past a full turn after the start.
+            angle(k, j)
+                + if step >= n || (step > 0 && angle(k, j) < angle(k, s)) {
+                    1.0
+                } else {
+                    0.0
+                }
+        };
+        // Steps along the inner ring (none from the centre: it is one point).
+        let inner_steps = if k == 1 { 0 } else { inner };
+        let (mut i, mut o) = (0, 0);
+        while i < inner_steps || o < outer {
+            let a = (i0 + (si + i) % inner) as u32;
+            let b = (o0 + (so + o) % outer) as u32;
+            let next_outer = turn(k, so, o + 1);
+            let next_inner = if k == 1 {
+                f64::INFINITY
+            } else {
+                turn(k - 1, si, i + 1)
+            };
+            if o < outer && (next_outer <= next_inner || i >= inner_steps) {
+                triangles.push([a, (o0 + (so + o + 1) % outer) as u32, b]);
+                o += 1;
+            } else {
+                triangles.push([a, (i0 + (si + i + 1) % inner) as u32, b]);
+                i += 1;
+            }
+        }
+    }
+    // Counter-clockwise seen from +Y.
+    for t in &mut triangles {
+        let [a, b, c] = t.map(|i| positions[i as usize]);
+        if (b - a).cross(&(c - a)).y < 0.0 {
+            t.swap(1, 2);
+        }
+    }
+    weft_core::TriMesh {
+        positions,
+        triangles,
+        uvs: Some(uvs),
+        groups: Default::default(),
+    }
+}
+
+/// Counts the maxima of a closed profile that stand out by more than `prominence` from the
+/// minima on either side.
+pub fn count_nodes(profile: &[f64], prominence: f64) -> usize {
+    let n = profile.len();
+    if n < 3 {
+        return 0;
+    }
+    // Start at the global minimum and walk once round, counting rises and falls by more than
+    // the prominence (hysteresis), so ripples smaller than it count for nothing.
+    let start = (0..n)
+        .min_by(|&a, &b| profile[a].total_cmp(&profile[b]))
+        .unwrap();
+    let (mut low, mut high, mut rising, mut nodes) = (profile[start], profile[start], true, 0);
+    for k in 1..=n {
+        let v = profile[(start + k) % n];
+        if rising {
+            high = high.max(v);
+            if high - v > prominence {
+                nodes += 1;
+                rising = false;
+                low = v;
+            }
+        } else {
+            low = low.min(v);
+            if v - low > prominence {
+                rising = true;
+                high = v;
+            }
+        }
+    }
+    nodes
+}
+
+/// Runs the drapemeter on `preset` with a specimen of `rings` rings: clamped within the disc,
+/// dropped flat, settled for 4 s (with a light viscous air so it comes to rest without changing
+/// where it rests), then its shadow measured.
+pub fn cusick(
+    preset: &Preset,
+    settings: &SolverSettings,
+    rings: usize,
+) -> anyhow::Result<(CusickTest, Vec<weft_core::Vec3>, Vec<[u32; 3]>)> {
+    use weft_core::{Air, Collider, ColliderShape, Vec3, World};
+    let material = preset.material.clone();
+    let mesh = disc_mesh(CUSICK_SPECIMEN_RADIUS, rings.max(4), material.thickness);
+    let pins: Vec<u32> = (0..mesh.positions.len() as u32)
+        .filter(|&i| {
+            let p = mesh.positions[i as usize];
+            (p.x * p.x + p.z * p.z).sqrt() <= CUSICK_DISC_RADIUS + 1e-9
+        })
+        .collect();
+    let model = weft_core::ClothModel::new(&mesh, &material, &pins, Default::default())?;
+    let disc = Collider::new(
+        "disc",
+        ColliderShape::Cylinder {
+            radius: CUSICK_DISC_RADIUS,
+            half_height: 0.01,
+        },
+        Vec3::new(0.0, -0.01, 0.0),
+        Vec3::zeros(),
+    );
+    let mut world = World::new(Vec3::new(0.0, -9.81, 0.0), vec![disc], settings.clone());
+    // Dynamic relaxation: a viscous air damps the swinging (time constant ρ/η = 0.3 s for
+    // cotton) but exerts nothing at rest.
+    world.air = Air {
+        viscosity: material.density / 0.3,
+        ..Air::default()
+    };
+    world.add_cloth("specimen", model);
+    let mut linear_iterations = 0;
+    for _ in 0..100 {
+        linear_iterations += world.step_frame(0.04)?.work.linear_iterations;
+    }
+    let c = &world.cloths[0];
+    let x = &c.state.positions;
+    let shadow = weft_core::metrics::shadow_area(&c.model.triangles, x, 5e-4);
+    let dc = weft_core::metrics::drape_coefficient(
+        shadow,
+        CUSICK_DISC_RADIUS,
+        std::f64::consts::PI * CUSICK_SPECIMEN_RADIUS * CUSICK_SPECIMEN_RADIUS,
+    );
+    // The shadow's outline: the farthest particle per degree.
+    let mut profile = vec![CUSICK_DISC_RADIUS; 360];
+    for p in x {
+        let a = (-p.z).atan2(p.x).to_degrees().rem_euclid(360.0);
+        let bin = (a as usize).min(359);
+        profile[bin] = profile[bin].max((p.x * p.x + p.z * p.z).sqrt());
+    }
+    // Fill degrees no particle fell in (coarse meshes) from their neighbours.
+    let smooth: Vec<f64> = (0..360)
+        .map(|k| {
+            (-2i32..=2)
+                .map(|d| profile[(k as i32 + d).rem_euclid(360) as usize])
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let nodes = count_nodes(&smooth, 0.005);
+    Ok((
+        CusickTest {
+            preset: preset.name.clone(),
+            rings: rings.max(4),
+            particles: c.model.particle_count(),
+            drape_coefficient: dc,
+            nodes,
+            profile_m: smooth,
+            final_speed: c.state.max_speed(),
+            linear_iterations,
+        },
+        x.clone(),
+        c.model.triangles.clone(),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_disc_mesh_is_a_clean_disc() {
+        for rings in [1, 4, 9] {
+            let m = disc_mesh(0.15, rings, 0.0);
+            let ring = |k: usize| (std::f64::consts::TAU * k as f64).round() as usize;
+            let particles: usize = 1 + (1..=rings).map(ring).sum::<usize>();
+            assert_eq!(m.positions.len(), particles);
+            // Between two rings, one triangle per particle of both (one ring for the centre).
+            let triangles: usize = (1..=rings)
+                .map(|k| ring(k) + if k > 1 { ring(k - 1) } else { 0 })
+                .sum();
+            assert_eq!(m.triangles.len(), triangles);
+            m.check().unwrap();
+            let area: f64 = m
+                .triangles
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = t.map(|i| m.positions[i as usize]);
+                    let n = (b - a).cross(&(c - a));
+                    assert!(n.y > 0.0, "faces up");
+                    n.norm() / 2.0
+                })
+                .sum();
+            // A polygon inscribed in the circle: within a few % of πr² at 4+ rings.
+            let circle = std::f64::consts::PI * 0.15 * 0.15;
+            assert!(
+                area < circle && (rings < 4 || area > 0.97 * circle),
+                "{rings}: {area}"
+            );
+        }
+    }
+
+    #[test]
+    fn nodes_count_the_folds() {
+        let profile: Vec<f64> = (0..360)
+            .map(|d| {
+                0.12 + 0.02 * (6.0 * (d as f64).to_radians()).cos()
+                    + 0.001 * (40.0 * (d as f64).to_radians()).sin()
+            })
+            .collect();
+        assert_eq!(count_nodes(&profile, 0.005), 6);
+        assert_eq!(count_nodes(&vec![0.1; 360], 0.005), 0);
+    }
+}
+
+/// The drapemeter's top view: the specimen's shadow, the disc and the flat specimen's outline.
+pub struct CusickPicture<'a> {
+    pub positions: &'a [weft_core::Vec3],
+    pub triangles: &'a [[u32; 3]],
+    pub title: String,
+}
+
+impl crate::chart::Plot for CusickPicture<'_> {
+    fn draw<DB: plotters::prelude::DrawingBackend>(
+        &self,
+        root: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    ) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        use plotters::prelude::*;
+        let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing the shadow: {e}");
+        root.fill(&WHITE).map_err(e)?;
+        let (w, h) = root.dim_in_pixel();
+        let size = w.min(h) as f64;
+        let scale = size / (2.2 * CUSICK_SPECIMEN_RADIUS);
+        let at = |x: f64, z: f64| {
+            (
+                (w as f64 / 2.0 + x * scale) as i32,
+                (h as f64 / 2.0 + z * scale) as i32,
+            )
+        };
+        let shade = RGBColor(60, 60, 70);
+        for t in self.triangles {
+            let p: Vec<(i32, i32)> = t
+                .iter()
+                .map(|&i| {
+                    let q = self.positions[i as usize];
+                    at(q.x, q.z)
+                })
+                .collect();
+            root.draw(&Polygon::new(p, shade.filled())).map_err(e)?;
+        }
+        let centre = at(0.0, 0.0);
+        for (r, colour) in [
+            (CUSICK_DISC_RADIUS, RGBColor(230, 120, 40)),
+            (CUSICK_SPECIMEN_RADIUS, RGBColor(40, 120, 230)),
+        ] {
+            root.draw(&Circle::new(
+                centre,
+                (r * scale) as i32,
+                colour.stroke_width(2),
+            ))
+            .map_err(e)?;
+        }
+        if crate::chart::fonts_available() {
+            root.draw(&Text::new(
+                self.title.clone(),
+                (10, 10),
+                ("sans-serif", 18).into_font(),
+            ))
+            .map_err(e)?;
+        }
+        Ok(())
+    }
 }

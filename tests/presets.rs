@@ -60,3 +60,35 @@ fn the_cantilever_test_recovers_each_presets_rigidity() {
         "{overhangs:?}"
     );
 }
+
+/// The Cusick drapemeter orders the fabrics as they drape (silk below cotton below denim), the
+/// shadow is bounded by the disc and the flat specimen, and cotton's and denim's coefficients
+/// change by under 3 points between two mesh resolutions.
+#[test]
+fn the_cusick_drapemeter_orders_the_fabrics() {
+    let library = weft_presets::Library::built_in();
+    let dc = |name: &str, rings: usize| {
+        let (r, _, _) =
+            weft::textile::cusick(&library.get(name).unwrap(), &Default::default(), rings).unwrap();
+        assert!(r.final_speed < 0.01, "{name} settled: {}", r.final_speed);
+        assert!(
+            (0.0..100.0).contains(&r.drape_coefficient),
+            "{name}: {}",
+            r.drape_coefficient
+        );
+        assert!((3..=20).contains(&r.nodes), "{name}: {} nodes", r.nodes);
+        r.drape_coefficient
+    };
+    let (silk, cotton, denim) = (dc("silk", 18), dc("cotton", 18), dc("denim", 18));
+    assert!(
+        silk < cotton && cotton < denim,
+        "silk {silk}, cotton {cotton}, denim {denim}"
+    );
+    for (name, coarse) in [("cotton", cotton), ("denim", denim)] {
+        let fine = dc(name, 24);
+        assert!(
+            (fine - coarse).abs() < 3.0,
+            "{name}: {coarse} at 18 rings, {fine} at 24"
+        );
+    }
+}

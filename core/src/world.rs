@@ -266,6 +266,13 @@ impl World {
     /// Advances every cloth by one frame of `frame_time` seconds in `settings.substeps` substeps.
     /// On instability the state is left as it was stepped and the error names frame and cause.
     pub fn step_frame(&mut self, frame_time: f64) -> Result<FrameStats, Unstable> {
+        // The whole frame runs on a worker of the thread pool: the solvers' many small parallel
+        // loops then start from a worker (run inline or split) instead of each being handed
+        // from this thread to the pool and waited for (a futex round trip per loop).
+        rayon::scope(|_| self.step_frame_on_worker(frame_time))
+    }
+
+    fn step_frame_on_worker(&mut self, frame_time: f64) -> Result<FrameStats, Unstable> {
         let substeps = self.settings.substeps.max(1);
         let h = frame_time / substeps as f64;
         let mut stats = FrameStats::default();
