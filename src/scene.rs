@@ -203,6 +203,15 @@ pub struct MaterialOverrides {
     pub friction: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub thickness: Option<f64>,
+    /// N/m: the weft's stretch stiffness (`stretch` is then the warp's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stretch_weft: Option<f64>,
+    /// N·m: the weft's bending rigidity (`bending` is then the warp's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bending_weft: Option<f64>,
+    /// Degrees: the warp's angle to the mesh's U direction (45 for a bias cut).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grain_angle: Option<f64>,
 }
 
 impl MaterialOverrides {
@@ -216,6 +225,9 @@ impl MaterialOverrides {
             damping: self.damping.unwrap_or(m.damping),
             friction: self.friction.unwrap_or(m.friction),
             thickness: self.thickness.unwrap_or(m.thickness),
+            stretch_weft: self.stretch_weft.or(m.stretch_weft),
+            bending_weft: self.bending_weft.or(m.bending_weft),
+            grain_angle: self.grain_angle.unwrap_or(m.grain_angle),
         }
     }
 }

@@ -92,3 +92,45 @@ fn the_cusick_drapemeter_orders_the_fabrics() {
         );
     }
 }
+
+/// Anisotropy: a strip cut along the warp bends with the warp's rigidity, one cut along the weft
+/// (grain turned 90°) with the weft's, each matching the large-deflection elastica within 3 %
+/// (measured: −1.7 % and −0.8 %), and a bias cut (45°) lies between them.
+#[test]
+fn warp_and_weft_bend_with_their_own_rigidities() {
+    let settings = weft_core::SolverSettings::default();
+    let base = weft_core::Material {
+        bending: 5e-6,
+        bending_weft: Some(2e-5),
+        bending_hysteresis: 0.0,
+        ..weft_core::Material::cotton()
+    };
+    let w = base.density * 9.81;
+    // Long enough to bend far (L / c = 2.7 along the warp), short enough for the elastica's
+    // shooting (the tip well above vertical).
+    let length = 0.04;
+    let drop = |grain: f64| {
+        let m = weft_core::Material {
+            grain_angle: grain,
+            ..base.clone()
+        };
+        weft::references::settled_tip(&settings, 40, length, &m)
+            .unwrap()
+            .1
+    };
+    for (grain, b) in [(0.0, 5e-6), (90.0, 2e-5)] {
+        let simulated = drop(grain);
+        let expected = weft::references::elastica_tip_position(length, b, w)
+            .1
+            .abs();
+        assert!(
+            (simulated - expected).abs() < 0.03 * expected,
+            "grain {grain}°: tip drop {simulated} m, elastica for B = {b} gives {expected}"
+        );
+    }
+    let (warp, weft, bias) = (drop(0.0), drop(90.0), drop(45.0));
+    assert!(
+        weft < bias && bias < warp,
+        "warp {warp}, bias {bias}, weft {weft}"
+    );
+}

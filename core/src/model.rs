@@ -132,26 +132,47 @@ impl ClothModel {
         }
 
         let edges = mesh.edges()?;
+        // The warp in each triangle (from the UVs, turned by the grain angle), for anisotropic
+        // fabrics; an isotropic one never needs it.
+        let anisotropic = material.stretch_weft.is_some() || material.bending_weft.is_some();
+        let warp: Vec<Vec3> = if anisotropic {
+            (0..mesh.triangles.len())
+                .map(|t| warp_direction(mesh, t, material.grain_angle).0)
+                .collect()
+        } else {
+            Vec::new()
+        };
         let mut stretch = Springs::default();
         let mut hinges = Hinges::default();
         for e in &edges {
             let [a, b] = e.v;
-            let l = (x[b as usize] - x[a as usize]).norm();
+            let d = x[b as usize] - x[a as usize];
+            let l = d.norm();
             let areas: f64 = e.faces[..e.face_count as usize]
                 .iter()
                 .map(|f| area[f.0 as usize])
                 .sum();
-            stretch.push(a, b, l, material.stretch * areas / (l * l));
-            if e.face_count == 2 && bending_model == BendingModel::Hinges && material.bending > 0.0
-            {
+            // cos of the edge's angle to the warp (mean over its triangles).
+            let cos = if anisotropic {
+                let faces = &e.faces[..e.face_count as usize];
+                faces
+                    .iter()
+                    .map(|f| (d / l).dot(&warp[f.0 as usize]).abs())
+                    .sum::<f64>()
+                    / faces.len() as f64
+            } else {
+                1.0
+            };
+            stretch.push(a, b, l, material.stretch_at(cos) * areas / (l * l));
+            // A hinge bends the cloth across its edge: curvature perpendicular to it.
+            let bending = material.bending_at((1.0 - cos * cos).max(0.0).sqrt());
+            if e.face_count == 2 && bending_model == BendingModel::Hinges && bending > 0.0 {
                 // Wing 1 lies in the triangle that runs a→b, wing 2 in the one that runs b→a.
                 let v = [a, b, e.faces[0].1, e.faces[1].1];
                 let p = v.map(|i| x[i as usize]);
                 hinges.v.push(v);
                 hinges.rest_angle.push(hinge::angle(&p));
-                hinges
-                    .stiffness
-                    .push(2.0 * material.bending * l * l / areas);
+                hinges.stiffness.push(2.0 * bending * l * l / areas);
                 hinges.hysteresis.push(material.bending_hysteresis * l);
             }
         }
@@ -191,7 +212,7 @@ impl ClothModel {
         let mut shear = ShearElements::default();
         if material.shear > 0.0 {
             for (t, tri) in mesh.triangles.iter().enumerate() {
-                let (du, dv) = warp_weft_coefficients(mesh, t);
+                let (du, dv) = warp_weft_coefficients(mesh, t, material.grain_angle);
                 shear.v.push(*tri);
                 shear.du.push(du);
                 shear.dv.push(dv);
@@ -241,7 +262,9 @@ impl ClothModel {
 /// gradient's columns along warp and weft, in metres, so both are unit vectors at rest.
 /// Warp follows the UVs' u direction where the mesh has UVs, else world +X projected on the
 /// triangle (else its first edge).
-fn warp_weft_coefficients(mesh: &TriMesh, t: usize) -> ([f64; 3], [f64; 3]) {
+/// The warp direction in triangle `t` (the mesh's U direction from its UVs, else world X
+/// projected onto the triangle, turned by `grain_angle` degrees about the normal) and the normal.
+fn warp_direction(mesh: &TriMesh, t: usize, grain_angle: f64) -> (Vec3, Vec3) {
     let tri = mesh.triangles[t];
     let [p0, p1, p2] = tri.map(|i| mesh.positions[i as usize]);
     let (e1, e2) = (p1 - p0, p2 - p0);
@@ -269,6 +292,15 @@ fn warp_weft_coefficients(mesh: &TriMesh, t: usize) -> ([f64; 3], [f64; 3]) {
             e1.normalize()
         }
     });
+    let (sin, cos) = grain_angle.to_radians().sin_cos();
+    (warp * cos + normal.cross(&warp) * sin, normal)
+}
+
+fn warp_weft_coefficients(mesh: &TriMesh, t: usize, grain_angle: f64) -> ([f64; 3], [f64; 3]) {
+    let tri = mesh.triangles[t];
+    let [p0, p1, p2] = tri.map(|i| mesh.positions[i as usize]);
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    let (warp, normal) = warp_direction(mesh, t, grain_angle);
     let weft = normal.cross(&warp);
     // 2D rest coordinates in the (warp, weft) frame; invert [u1 u2; v1 v2].
     let (u1, v1, u2, v2) = (e1.dot(&warp), e1.dot(&weft), e2.dot(&warp), e2.dot(&weft));
@@ -282,6 +314,62 @@ fn warp_weft_coefficients(mesh: &TriMesh, t: usize) -> ([f64; 3], [f64; 3]) {
 mod tests {
     use super::*;
     use crate::mesh::grid;
+
+    /// Springs along the warp get the warp's stretch stiffness, along the weft the weft's, and a
+    /// hinge across a weft edge the warp's bending (its fold line crosses the warp); turning the
+    /// grain by 90° swaps them.
+    #[test]
+    fn anisotropic_constants_follow_the_grain() {
+        let mesh = grid(1.0, 4, 0.0);
+        let m = Material {
+            stretch: 1000.0,
+            stretch_weft: Some(3000.0),
+            bending: 1e-6,
+            bending_weft: Some(4e-6),
+            ..Material::cotton()
+        };
+        let check = |m: &Material, along_u: (f64, f64), along_v: (f64, f64)| {
+            let model = ClothModel::new(&mesh, m, &[], BendingModel::Hinges).unwrap();
+            let x = &model.rest_positions;
+            for e in 0..model.stretch.len() {
+                let (a, b) = (model.stretch.a[e] as usize, model.stretch.b[e] as usize);
+                let d = (x[b] - x[a]).normalize();
+                let l = model.stretch.rest_length[e];
+                // Interior axis-aligned edges: two triangles of area l²/2 each.
+                let k = model.stretch.stiffness[e] * l * l / (l * l);
+                let interior = model.hinges.v.iter().position(|h| {
+                    (h[0] as usize == a && h[1] as usize == b)
+                        || (h[0] as usize == b && h[1] as usize == a)
+                });
+                let Some(h) = interior else { continue };
+                let kb = model.hinges.stiffness[h] * (l * l) / (2.0 * l * l);
+                if d.x.abs() > 0.999 {
+                    assert!(
+                        (k - along_u.0).abs() < 1e-9 * k
+                            && (kb - along_u.1).abs() < 1e-9 * kb.abs().max(1e-12),
+                        "{k} {kb}"
+                    );
+                } else if d.z.abs() > 0.999 {
+                    assert!(
+                        (k - along_v.0).abs() < 1e-9 * k
+                            && (kb - along_v.1).abs() < 1e-9 * kb.abs().max(1e-12),
+                        "{k} {kb}"
+                    );
+                }
+            }
+        };
+        // grid(): X is U. An edge along U stretches as the warp and, as a fold line along the
+        // warp, bends with the weft's rigidity.
+        check(&m, (1000.0, 4e-6), (3000.0, 1e-6));
+        check(
+            &Material {
+                grain_angle: 90.0,
+                ..m.clone()
+            },
+            (3000.0, 1e-6),
+            (1000.0, 4e-6),
+        );
+    }
 
     #[test]
     fn grid_model_counts_and_mass() {

@@ -137,6 +137,17 @@ impl Preset {
         for (name, value, unit) in rows {
             out += &format!("  {name:<19} {value:>10.4e} {unit}\n");
         }
+        for (name, value, unit) in [
+            ("stretch_weft", m.stretch_weft, "N/m"),
+            ("bending_weft", m.bending_weft, "N·m"),
+        ] {
+            if let Some(value) = value {
+                out += &format!("  {name:<19} {value:>10.4e} {unit}\n");
+            }
+        }
+        if m.grain_angle != 0.0 {
+            out += &format!("  {:<19} {:>10.1} °\n", "grain_angle", m.grain_angle);
+        }
         out + &format!("  source: {}", self.source)
     }
 }
