@@ -604,7 +604,7 @@ fn presets_command(a: PresetsArgs) -> Result<()> {
     match (a.action.as_str(), &a.name) {
         ("list", None) => {
             for p in library.all() {
-                println!("{:<12} {}", p.name, p.description);
+                println!("{:<14} {}", p.name, p.description);
             }
         }
         ("show", Some(name)) => println!("{}", library.get(name)?.describe()),

@@ -24,8 +24,22 @@ pub enum PresetError {
 
 const BUILT_IN: &[(&str, &str)] = &[
     ("cotton.toml", include_str!("../fabrics/cotton.toml")),
+    (
+        "cotton-canvas.toml",
+        include_str!("../fabrics/cotton-canvas.toml"),
+    ),
     ("denim.toml", include_str!("../fabrics/denim.toml")),
     ("silk.toml", include_str!("../fabrics/silk.toml")),
+    ("wool.toml", include_str!("../fabrics/wool.toml")),
+    ("linen.toml", include_str!("../fabrics/linen.toml")),
+    ("polyester.toml", include_str!("../fabrics/polyester.toml")),
+    ("jersey.toml", include_str!("../fabrics/jersey.toml")),
+    ("satin.toml", include_str!("../fabrics/satin.toml")),
+    ("leather.toml", include_str!("../fabrics/leather.toml")),
+    (
+        "rubber-sheet.toml",
+        include_str!("../fabrics/rubber-sheet.toml"),
+    ),
 ];
 
 /// Parses one preset file's text; `file` names it in errors.
