@@ -134,3 +134,32 @@ fn warp_and_weft_bend_with_their_own_rigidities() {
         "warp {warp}, bias {bias}, weft {weft}"
     );
 }
+
+/// Scale: the same preset on a strip twice as long (the same mesh, every length doubled, gravity
+/// unchanged) bends as the elastica of the longer strip says, not as a scaled copy of the shorter:
+/// no constant of the model hides a length or a vertex count. Both within 3 %.
+#[test]
+fn a_preset_on_a_mesh_scaled_twice_bends_as_physics_says() {
+    let settings = weft_core::SolverSettings::default();
+    let m = weft_core::Material {
+        bending_hysteresis: 0.0,
+        ..weft_core::Material::cotton()
+    };
+    let w = m.density * 9.81;
+    let mut drops = Vec::new();
+    for length in [0.02, 0.04] {
+        let simulated = weft::references::settled_tip(&settings, 40, length, &m)
+            .unwrap()
+            .1;
+        let expected = weft::references::elastica_tip_position(length, m.bending, w)
+            .1
+            .abs();
+        assert!(
+            (simulated - expected).abs() < 0.03 * expected,
+            "{length} m: tip drop {simulated}, elastica {expected}"
+        );
+        drops.push(simulated);
+    }
+    // Far from a scaled copy: the longer strip droops proportionally much more.
+    assert!(drops[1] > 3.0 * drops[0], "{drops:?}");
+}
