@@ -62,17 +62,11 @@ pub struct Track {
 impl Track {
     /// Translation and rotation (axis × angle) at time `t`.
     pub fn pose_at(&self, t: f64) -> (Vec3, Vec3) {
-        let k = &self.keys;
-        let after = k.partition_point(|key| key.time <= t);
-        if after == 0 {
-            return (k[0].translation, k[0].rotation);
+        let (a, b, s) = bracket(&self.keys, |k| k.time, t);
+        let (a, b) = (&self.keys[a], &self.keys[b]);
+        if std::ptr::eq(a, b) {
+            return (a.translation, a.rotation);
         }
-        if after == k.len() {
-            let last = &k[k.len() - 1];
-            return (last.translation, last.rotation);
-        }
-        let (a, b) = (&k[after - 1], &k[after]);
-        let s = ((t - a.time) / (b.time - a.time)).clamp(0.0, 1.0);
         let (qa, qb) = (
             UnitQuaternion::from_scaled_axis(a.rotation),
             UnitQuaternion::from_scaled_axis(b.rotation),
@@ -80,6 +74,20 @@ impl Track {
         let q = qa.try_slerp(&qb, s, 1e-9).unwrap_or(qa);
         (a.translation.lerp(&b.translation, s), q.scaled_axis())
     }
+}
+
+/// The two of `keys` (in increasing `time`) around `t`, and how far from the first to the second
+/// it lies (0..=1); before the first key and after the last, that key twice (held).
+pub fn bracket<K>(keys: &[K], time: impl Fn(&K) -> f64, t: f64) -> (usize, usize, f64) {
+    let after = keys.partition_point(|k| time(k) <= t);
+    if after == 0 {
+        return (0, 0, 0.0);
+    }
+    if after == keys.len() {
+        return (after - 1, after - 1, 0.0);
+    }
+    let (ta, tb) = (time(&keys[after - 1]), time(&keys[after]));
+    (after - 1, after, ((t - ta) / (tb - ta)).clamp(0.0, 1.0))
 }
 
 #[derive(Clone)]
@@ -196,7 +204,8 @@ impl Collider {
             .merged(&self.parry.compute_aabb(&self.pose));
     }
 
-    /// Velocity of the collider's surface at world point `p` (v + ω × (p − x)).
+    /// Velocity of the collider's surface at world point `p` (v + ω × (p − x)); zero for a
+    /// collider that has never moved.
     #[inline]
     pub fn velocity_at(&self, p: &Vec3) -> Vec3 {
         self.linear_velocity + self.angular_velocity.cross(&(p - self.translation))
@@ -367,11 +376,7 @@ pub fn resolve_contacts(
                 None => *x += n * (gap - d),
             }
             // Velocity relative to the surface: no approach, tangential slip reduced (Coulomb).
-            let vs = if c.moves() {
-                c.velocity_at(x)
-            } else {
-                Vec3::zeros()
-            };
+            let vs = c.velocity_at(x);
             let u = *v - vs;
             let un = u.dot(&n);
             if un < 0.0 {

@@ -179,11 +179,7 @@ impl Contacts {
                     self.edges.friction.push(mu);
                     self.edges.collider.push(ci as u32);
                     let p = x[a].lerp(&x[b], t);
-                    self.edges.surface_velocity.push(if c.moves() {
-                        c.velocity_at(&p)
-                    } else {
-                        Vec3::zeros()
-                    });
+                    self.edges.surface_velocity.push(c.velocity_at(&p));
                 }
             }
         }
@@ -195,11 +191,7 @@ impl Contacts {
                 self.friction.push(mu);
                 self.collider.push(ci);
                 let c = &colliders[ci as usize];
-                self.surface_velocity.push(if c.moves() {
-                    c.velocity_at(&x[i])
-                } else {
-                    Vec3::zeros()
-                });
+                self.surface_velocity.push(c.velocity_at(&x[i]));
             }
         }
     }

@@ -221,16 +221,8 @@ impl World {
 
     /// The keyframed wind at time `t`.
     fn wind_at(&self, t: f64) -> Vec3 {
-        let k = &self.wind_keys;
-        let after = k.partition_point(|key| key.0 <= t);
-        if after == 0 {
-            return k[0].1;
-        }
-        if after == k.len() {
-            return k[k.len() - 1].1;
-        }
-        let (a, b) = (&k[after - 1], &k[after]);
-        a.1.lerp(&b.1, (t - a.0) / (b.0 - a.0))
+        let (a, b, s) = crate::collider::bracket(&self.wind_keys, |k| k.0, t);
+        self.wind_keys[a].1.lerp(&self.wind_keys[b].1, s)
     }
 
     /// Moves keyframed colliders to time `t1` and bodies' colliders to where they will be after

@@ -16,7 +16,7 @@ use serde_json::{json, Value};
 use weft_importers::GltfLayout;
 
 use crate::obj::welded_vertex_normals;
-use crate::{write_atomically, BodyShape, BodyTrack, ExportError};
+use crate::{check_frame, write_atomically, BodyShape, BodyTrack, ExportError};
 
 /// The largest file GLB can describe (its lengths are 32-bit).
 const GLB_LIMIT: u64 = u32::MAX as u64;
@@ -48,18 +48,12 @@ pub struct NewMesh<'a> {
     pub uvs: Option<&'a [[f32; 2]]>,
 }
 
-fn refuse_non_finite(path: &Path, frames: &[Vec<[f32; 3]>]) -> Result<(), ExportError> {
-    match frames
+/// Every frame as `check_frame` wants it: the rest's vertex count, finite positions.
+fn check_frames(path: &Path, frames: &[Vec<[f32; 3]>]) -> Result<(), ExportError> {
+    let vertices = frames.first().map_or(0, |f| f.len());
+    frames
         .iter()
-        .flatten()
-        .position(|p| p.iter().any(|c| !c.is_finite()))
-    {
-        Some(bad) => Err(ExportError::format(
-            path,
-            format!("refusing to write a non-finite position (value {bad})"),
-        )),
-        None => Ok(()),
-    }
+        .try_for_each(|f| check_frame(path, f, vertices))
 }
 
 /// Accessors and views being added to a binary chunk.
@@ -361,7 +355,7 @@ pub fn write(
         )));
     }
     check_size(path, vertices, frames.len())?;
-    refuse_non_finite(path, frames)?;
+    check_frames(path, frames)?;
     let mut bin = Bin {
         bytes: Vec::with_capacity(24 * vertices * frames.len()),
         views: Vec::new(),
@@ -497,7 +491,7 @@ pub fn write_into(
         )));
     }
     check_size(path, rest.len(), frames.len())?;
-    refuse_non_finite(path, frames)?;
+    check_frames(path, frames)?;
     let mut gltf = raw.json;
     for compressed in ["KHR_draco_mesh_compression", "EXT_meshopt_compression"] {
         if gltf["extensionsRequired"]
