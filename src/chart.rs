@@ -49,10 +49,12 @@ pub fn ladder(method: Method, stable_substeps: usize) -> Vec<SolverSettings> {
     };
     match method {
         Method::Implicit => [2, 4, 8, 16, 32].map(|s| with(s, 10)).to_vec(),
-        Method::Xpbd => [(8, 10), (16, 10), (32, 10), (64, 20), (128, 20)]
+        // XPBD reaches a stiff strip's static shape only with small steps (one sweep per
+        // substep is accurate once h² W″ Σ w|∇C|² ≪ 1), so its ladder climbs in substeps.
+        Method::Xpbd => [(16, 10), (64, 4), (256, 1), (1024, 1), (2048, 1)]
             .map(|(s, i)| with(s, i))
             .to_vec(),
-        Method::Vbd => [(4, 10), (8, 10), (16, 10), (32, 20), (64, 20)]
+        Method::Vbd => [(4, 10), (8, 10), (16, 20), (32, 20), (64, 20)]
             .map(|(s, i)| with(s, i))
             .to_vec(),
         Method::Rapier => [(1, 4), (2, 4), (4, 4), (8, 8), (16, 8)]

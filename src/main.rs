@@ -153,6 +153,12 @@ struct SolverArgs {
     /// Sweeps per substep (xpbd, vbd).
     #[arg(long)]
     iterations: Option<usize>,
+    /// Newton iterations per substep at most (implicit).
+    #[arg(long)]
+    newton_iterations: Option<usize>,
+    /// Relative residual at which conjugate gradients stop (implicit).
+    #[arg(long)]
+    tolerance: Option<f64>,
 }
 
 /// A comma-separated list of solver names.
@@ -186,6 +192,18 @@ impl SolverArgs {
                 bail!("--substeps must be at least 1");
             }
             scene.solver.substeps = s;
+        }
+        if let Some(n) = self.newton_iterations {
+            if n == 0 {
+                bail!("--newton-iterations must be at least 1");
+            }
+            scene.solver.newton_iterations = n;
+        }
+        if let Some(t) = self.tolerance {
+            if !(t > 0.0 && t < 1.0) {
+                bail!("--tolerance must lie between 0 and 1 (a relative residual), not {t}");
+            }
+            scene.solver.tolerance = t;
         }
         Ok(())
     }

@@ -111,6 +111,27 @@ fn explicit_euler_fails_where_theory_says() {
     assert!(e.remedy.contains("substeps to at least"), "{}", e.remedy);
 }
 
+/// XPBD and VBD meet the static references at their recommended settings. VBD: 16 substeps × 20
+/// sweeps (its adaptive start keeps a resting strip at rest, so the sweeps only refine). XPBD:
+/// small steps, 1024 × 1, where each element is soft against inertia within a substep
+/// (h² W″ Σ w|∇C|² ≪ 1) and one sweep is accurate; its damping is a separate implicit sweep, so
+/// it does not stall the projection. The stretch strip is at 20 segments, where implicit Euler is
+/// 2.2 % off (the 10 × 1 quads' own discretisation).
+#[test]
+fn position_based_solvers_meet_the_static_references() {
+    for (s, tolerance) in [
+        (settings(Method::Vbd, 16, 20), 0.03),
+        (settings(Method::Xpbd, 1024, 1), 0.03),
+    ] {
+        let tip = references::cantilever(&s, 20).unwrap();
+        assert!(tip.relative_error < tolerance, "{tip:?}");
+        let stretch = references::static_stretch(&s, 20).unwrap();
+        assert!(stretch.relative_error < tolerance, "{stretch:?}");
+        let sag = references::catenary(&s, 20, 1.2).unwrap();
+        assert!(sag.relative_error < 0.01, "{sag:?}");
+    }
+}
+
 /// XPBD with too few iterations is softer than its stiffness says: the hanging strip stretches
 /// several times further than with converged iterations.
 #[test]

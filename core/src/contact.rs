@@ -87,6 +87,23 @@ fn segment_distance_bound(da: f64, db: f64, sa: f64, sb: f64) -> f64 {
     bound
 }
 
+/// How far below the chord of its ends' distances an edge's inside must come to be a contact, m.
+const EDGE_DIP: f64 = 1e-6;
+
+/// The most the distance along a→b can dip below the chord between its ends' distances: the
+/// tangent at a leaves the chord at rate p = (db − da) − sa, the tangent at b at q = sb − (db − da)
+/// (both ≥ 0 by convexity), and the distance lies above both tangents, so the dip is at most
+/// p q / (p + q). Zero where both ends see one face with the same normal (a cloth lying on a
+/// tabletop), so such edges need no query.
+fn largest_dip(da: f64, db: f64, sa: f64, sb: f64) -> f64 {
+    let (p, q) = ((db - da - sa).max(0.0), (sb - (db - da)).max(0.0));
+    if p + q > 0.0 {
+        p * q / (p + q)
+    } else {
+        0.0
+    }
+}
+
 /// Ends of an edge contact closer than this (as a fraction of the edge) are left to the
 /// particle's own contact.
 const EDGE_END: f64 = 0.02;
@@ -154,13 +171,13 @@ impl Contacts {
                     continue;
                 }
                 let ab = x[b] - x[a];
-                let bound = segment_distance_bound(
-                    da,
-                    db,
+                let (sa, sb) = (
                     self.distance_normal[a].dot(&ab),
                     self.distance_normal[b].dot(&ab),
                 );
-                if bound >= gap {
+                if segment_distance_bound(da, db, sa, sb) >= gap
+                    || largest_dip(da, db, sa, sb) <= EDGE_DIP
+                {
                     continue;
                 }
                 let Some((t, d, nrm)) = c.segment_contact(&x[a], &x[b], gap) else {
@@ -171,7 +188,7 @@ impl Contacts {
                 if t > EDGE_END
                     && t < 1.0 - EDGE_END
                     && d < gap
-                    && d < (1.0 - t) * da + t * db - 1e-6
+                    && d < (1.0 - t) * da + t * db - EDGE_DIP
                 {
                     self.edges.edge.push(e as u32);
                     self.edges.t.push(t);

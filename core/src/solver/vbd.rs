@@ -118,6 +118,10 @@ pub struct VertexBlockDescent {
     before: Vec<Vec3>,
     /// Whether `extra_*` hold edge contacts from an earlier pass.
     extra_dirty: bool,
+    /// Velocities at the start of the previous substep (for the adaptive initialisation), and
+    /// that substep's length (0 before the first).
+    last_velocity: Vec<Vec3>,
+    last_h: f64,
     contacts: Contacts,
 }
 
@@ -149,6 +153,8 @@ impl VertexBlockDescent {
             older: vec![Vec3::zeros(); n],
             before: vec![Vec3::zeros(); n],
             extra_dirty: false,
+            last_velocity: vec![Vec3::zeros(); n],
+            last_h: 0.0,
             contacts: Contacts::default(),
         }
     }
@@ -287,9 +293,33 @@ impl Solver for VertexBlockDescent {
             let (_, g) = crate::hinge::angle_and_gradient(&vs.map(|j| x0[j as usize]));
             *rate = (0..4).map(|a| g[a].dot(&v0[vs[a] as usize])).sum();
         }
-        // Start from the inertial prediction: exact for free fall.
+        // Start from VBD's adaptive initialisation x₀ + h v₀ + h² ã, with ã the last substep's
+        // acceleration along gravity, clamped to [0, |g|]: a falling cloth starts at y (exact for
+        // free fall), a resting one where it rests. Starting a resting cloth at y instead would
+        // ask the sweeps to undo a fall of h² g each substep, which they never quite do on a
+        // stiff strip: it settles too low.
+        let g = env.gravity;
+        let g_norm = g.norm();
+        let g_hat = if g_norm > 0.0 {
+            g / g_norm
+        } else {
+            Vec3::zeros()
+        };
         let mut x = std::mem::take(&mut self.current);
-        x.copy_from_slice(&self.inertia_target);
+        for i in 0..n {
+            let along = if self.last_h > 0.0 {
+                ((v0[i] - self.last_velocity[i]).dot(&g_hat) / self.last_h).clamp(0.0, g_norm)
+            } else {
+                g_norm
+            };
+            x[i] = if model.pinned[i] {
+                self.inertia_target[i]
+            } else {
+                x0[i] + v0[i] * h + g_hat * (along * h * h)
+            };
+        }
+        self.last_velocity.copy_from_slice(v0);
+        self.last_h = h;
         let mut update = std::mem::take(&mut self.update);
         let mut older = std::mem::take(&mut self.older);
         let mut before = std::mem::take(&mut self.before);

@@ -2,12 +2,16 @@
 //! element is a constraint C(x) = 0 with compliance α = 1/k, so the stiffness is the material's
 //! whatever the iteration count once it converges. Per substep:
 //!
-//!   x̃ = x₀ + h (v₀ + h g);  λ = 0;  repeat: Δλ = (−C − α̃ λ − γ ∇C·(x − x₀)) / ((1 + γ) Σ wᵢ|∇ᵢC|² + α̃),
+//!   x̃ = x₀ + h (v₀ + h g);  λ = 0;  repeat: Δλ = (−C − α̃ λ) / (Σ wᵢ|∇ᵢC|² + α̃),
 //!   λ += Δλ, xᵢ += wᵢ ∇ᵢC Δλ;  v = (x − x₀)/h,
 //!
-//! with α̃ = α/h², wᵢ = 1/mᵢ and γ = β/h (Rayleigh damping β). λ is accumulated across the
-//! iterations of a substep (resetting it each iteration is the known bug that makes stiffness
-//! depend on the iteration count). Contact is the same penalty spring as elsewhere, as a one-sided
+//! with α̃ = α/h² and wᵢ = 1/mᵢ. λ is accumulated across the iterations of a substep (resetting
+//! it each iteration is the known bug that makes stiffness depend on the iteration count).
+//! Rayleigh damping (f = −β K v) is a separate implicit sweep over the elements on the
+//! velocities, ∇C·Δv = −h β W″ ∇C·v / (1 + h β W″ Σ wᵢ|∇ᵢC|²) per element, not XPBD's γ = β/h
+//! inside the projection: that γ grows as 1/h and slows every projection by 1/(1 + γ), so the
+//! damped solve never reached a stiff strip's static shape (a cantilever sagged 47 % too far at
+//! 256 substeps × 1 iteration, against 0.9 % at 1024 × 1 with the separate sweep). Contact is the same penalty spring as elsewhere, as a one-sided
 //! constraint of compliance 1/(m ω²), and friction is positional Coulomb bounded by its λ.
 //! Constraints are projected in Gauss–Seidel order, one after another (serial).
 
@@ -61,43 +65,98 @@ impl Xpbd {
     }
 }
 
+/// One implicit damping update of an element with gradients `g` and stiffness W″ on the
+/// velocities: M Δv = −h β W″ ∇C (∇C·(v + Δv)) along ∇C.
+#[inline]
+fn damp<const N: usize>(
+    v: &mut [Vec3],
+    w: &[f64],
+    vs: [usize; N],
+    stiffness: f64,
+    g: [Vec3; N],
+    hb: f64,
+) {
+    let mut mobility = 0.0;
+    let mut rate = 0.0;
+    for k in 0..N {
+        mobility += w[vs[k]] * g[k].norm_squared();
+        rate += g[k].dot(&v[vs[k]]);
+    }
+    let c = hb * stiffness;
+    let denominator = 1.0 + c * mobility;
+    if mobility <= 0.0 || !denominator.is_finite() {
+        return;
+    }
+    let mu = -c * rate / denominator;
+    for k in 0..N {
+        v[vs[k]] += g[k] * (w[vs[k]] * mu);
+    }
+}
+
 /// One XPBD update of an element over vertices `vs` with gradients `g` of its condition C,
 /// whose energy has W′(C) = `force` and W″(C) = `stiffness` at the current positions (for a
-/// linear element, W′ = C/α and W″ = 1/α), and damping γ; returns Δλ after moving the vertices.
+/// linear element, W′ = C/α and W″ = 1/α); returns Δλ after moving the vertices.
 /// Newton on h² W′(C(x)) + λ = 0 along the gradient:
-/// Δλ = −(h² W′ + λ + γ h² W″ ∇C·Δx) / (1 + (1 + γ) h² W″ Σ wᵢ|∇ᵢC|²), which is the usual
-/// (−C − α̃λ − γ ∇C·Δx) / ((1 + γ) Σ wᵢ|∇ᵢC|² + α̃) for a linear element and stays finite where
-/// W″ = 0 (the quintic law at rest).
+/// Δλ = −(h² W′ + λ) / (1 + h² W″ Σ wᵢ|∇ᵢC|²), which is the usual (−C − α̃λ) / (Σ wᵢ|∇ᵢC|² + α̃)
+/// for a linear element and stays finite where W″ = 0 (the quintic law at rest).
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn project<const N: usize>(
     x: &mut [Vec3],
-    x0: &[Vec3],
     w: &[f64],
     vs: [usize; N],
     force: f64,
     stiffness: f64,
     g: [Vec3; N],
     h2: f64,
-    gamma: f64,
     lambda: f64,
 ) -> f64 {
-    let mut mobility = 0.0;
-    let mut rate = 0.0;
-    for k in 0..N {
-        mobility += w[vs[k]] * g[k].norm_squared();
-        rate += g[k].dot(&(x[vs[k]] - x0[vs[k]]));
-    }
-    let hk = h2 * stiffness;
-    let denominator = 1.0 + (1.0 + gamma) * hk * mobility;
+    let mobility: f64 = (0..N).map(|k| w[vs[k]] * g[k].norm_squared()).sum();
+    let denominator = 1.0 + h2 * stiffness * mobility;
     if mobility <= 0.0 || !denominator.is_finite() {
         return 0.0;
     }
-    let dl = -(h2 * force + lambda + gamma * hk * rate) / denominator;
+    let dl = -(h2 * force + lambda) / denominator;
     for k in 0..N {
         x[vs[k]] += g[k] * (w[vs[k]] * dl);
     }
     dl
+}
+
+impl Xpbd {
+    /// Rayleigh damping, one Gauss–Seidel sweep of `damp` over every element at positions `x`.
+    fn damp(&mut self, model: &ClothModel, x: &[Vec3], v: &mut [Vec3], hb: f64) {
+        let w = &self.inverse_mass;
+        for springs in [model.stretch(), &model.bend_springs] {
+            for e in 0..springs.len() {
+                let (a, b) = (springs.a[e] as usize, springs.b[e] as usize);
+                let d = x[b] - x[a];
+                let l = d.norm();
+                if l > 0.0 {
+                    let dir = d / l;
+                    let stiffness = elements::spring_law(springs, e, l).1;
+                    damp(v, w, [a, b], stiffness, [-dir, dir], hb);
+                }
+            }
+        }
+        let te = &model.membrane;
+        for e in 0..te.len() {
+            let vs = te.v[e].map(|j| j as usize);
+            for &cond in &te.conditions {
+                let (c, g) = elements::condition(te, e, cond, x);
+                let stiffness = elements::membrane_law(te, e, cond, c).1;
+                damp(v, w, vs, stiffness, g, hb);
+            }
+        }
+        elements::hinge_angles(&model.hinges, x, &mut self.angles);
+        for e in 0..model.hinges.v.len() {
+            let vs = model.hinges.v[e].map(|j| j as usize);
+            let (theta, g) = hinge::angle_and_gradient(&vs.map(|j| x[j]));
+            let c = elements::hinge_excess(theta, model.hinges.rest_angle[e]);
+            let stiffness = elements::hinge_law(&model.hinges, e, c, &self.angles).1;
+            damp(v, w, vs, stiffness, g, hb);
+        }
+    }
 }
 
 impl Solver for Xpbd {
@@ -122,8 +181,6 @@ impl Solver for Xpbd {
         }
         for i in 0..n {
             if model.pinned[i] {
-                // A pin moves as it is driven (a body carrying it); a fixed one has v = 0.
-                x[i] += v[i] * h;
                 continue;
             }
             let m = model.lumped_mass[i];
@@ -133,6 +190,16 @@ impl Solver for Xpbd {
             } else {
                 v[i] + env.gravity * h
             };
+        }
+        // Rayleigh damping on the velocities before the prediction, as PBD damps: damping the
+        // projected velocities afterwards would move the vertices off the constraints they were
+        // just projected onto, and that feeds back (it went unstable).
+        let hb = h * model.material.damping;
+        if hb > 0.0 {
+            self.damp(model, x, v, hb);
+        }
+        // A pin moves as it is driven (a body carrying it); a fixed one has v = 0.
+        for i in 0..n {
             x[i] += v[i] * h;
         }
         for l in [
@@ -148,7 +215,6 @@ impl Solver for Xpbd {
         self.lambda_edges.clear();
         self.lambda_edges.resize(self.contacts.edges.len(), 0.0);
         let (x0, w) = (&self.previous, &self.inverse_mass);
-        let gamma = model.material.damping / h;
         let h2 = h * h;
         for _ in 0..self.iterations {
             elements::hinge_angles(&model.hinges, x, &mut self.angles);
@@ -165,18 +231,8 @@ impl Solver for Xpbd {
                     }
                     let dir = d / l;
                     let (force, stiffness) = elements::spring_law(springs, e, l);
-                    lambda[e] += project(
-                        x,
-                        x0,
-                        w,
-                        [a, b],
-                        force,
-                        stiffness,
-                        [-dir, dir],
-                        h2,
-                        gamma,
-                        lambda[e],
-                    );
+                    lambda[e] +=
+                        project(x, w, [a, b], force, stiffness, [-dir, dir], h2, lambda[e]);
                 }
             }
             let te = &model.membrane;
@@ -187,7 +243,7 @@ impl Solver for Xpbd {
                     let (c, g) = elements::condition(te, e, cond, x);
                     let (force, stiffness) = elements::membrane_law(te, e, cond, c);
                     let l = &mut self.lambda_triangles[e * per + j];
-                    *l += project(x, x0, w, vs, force, stiffness, g, h2, gamma, *l);
+                    *l += project(x, w, vs, force, stiffness, g, h2, *l);
                 }
             }
             for e in 0..model.hinges.v.len() {
@@ -195,18 +251,8 @@ impl Solver for Xpbd {
                 let (theta, g) = hinge::angle_and_gradient(&vs.map(|j| x[j]));
                 let c = elements::hinge_excess(theta, model.hinges.rest_angle[e]);
                 let (force, stiffness) = elements::hinge_law(&model.hinges, e, c, &self.angles);
-                self.lambda_hinges[e] += project(
-                    x,
-                    x0,
-                    w,
-                    vs,
-                    force,
-                    stiffness,
-                    g,
-                    h2,
-                    gamma,
-                    self.lambda_hinges[e],
-                );
+                self.lambda_hinges[e] +=
+                    project(x, w, vs, force, stiffness, g, h2, self.lambda_hinges[e]);
             }
             // Contacts: C = n·(x − x₀) − δ₀ ≥ 0 with the contact spring's compliance; λ ≥ 0.
             let omega2 = CONTACT_FREQUENCY * CONTACT_FREQUENCY;
