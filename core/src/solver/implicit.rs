@@ -18,6 +18,7 @@ use rayon::prelude::*;
 
 use super::{Environment, Solver, StepStats};
 use crate::contact::{self, Contacts, STICK_SPEED};
+use crate::hinge;
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, MIN_PAR_LEN};
 use crate::state::ClothState;
@@ -33,14 +34,10 @@ pub struct ImplicitEuler {
     newton_iterations: usize,
     newton_tolerance: f64,
     pattern: BlockPattern,
-    /// Slots of each spring's (aa, ab, ba, bb) blocks; stretch springs first, then bend springs.
-    spring_slots: Vec<[u32; 4]>,
     /// Slots of every mesh edge (for edge contacts; the triangles put every edge in the pattern).
     edge_slots: Vec<[u32; 4]>,
-    hinge_slots: Vec<[u32; 16]>,
     triangle_slots: Vec<[u32; 9]>,
     values: Vec<Block>,
-    force: Vec<Vec3>,
     rhs: Vec<Vec3>,
     dv: Vec<Vec3>,
     r: Vec<Vec3>,
@@ -53,13 +50,105 @@ pub struct ImplicitEuler {
     velocity: Vec<Vec3>,
     x1: Vec<Vec3>,
     contacts: Contacts,
-    /// ∂θ/∂x of each hinge at the last assembly.
+    /// Who adds to each particle's right-hand side and to each block (see `Gather`).
+    gather: Gather,
+    /// Per spring (stretch, then bend): its right-hand side on end a, and its block of A.
+    spring_rhs: Vec<Vec3>,
+    spring_block: Vec<Block>,
+    /// ∂θ/∂x of each hinge at the last assembly, its θ − θ₀, its right-hand-side factor σ
+    /// (rhs on vertex k is −h σ gₖ) and its matrix factor μ (block (a, b) is μ g_a g_bᵀ).
     hinge_grad: Vec<[Vec3; 4]>,
-    /// Every hinge's angle, moment and stiffness at the last assembly (for plates).
     angles: Vec<f64>,
+    hinge_sigma: Vec<f64>,
+    hinge_mu: Vec<f64>,
+    /// Every hinge's moment and stiffness from the plates at the last assembly.
     moments: Vec<(f64, f64)>,
     /// Per particle: area-weighted normal (length = its share of area, m²).
     drag: Vec<forces::Drag>,
+}
+
+/// A compressed list per row (particle or block slot).
+#[derive(Clone, Debug, Default)]
+struct Lists {
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Lists {
+    fn build(rows: usize, entries: impl Iterator<Item = (usize, u32)> + Clone) -> Self {
+        let mut start = vec![0u32; rows + 1];
+        for (r, _) in entries.clone() {
+            start[r + 1] += 1;
+        }
+        for r in 0..rows {
+            start[r + 1] += start[r];
+        }
+        let mut fill = start.clone();
+        let mut items = vec![0u32; start[rows] as usize];
+        for (r, item) in entries {
+            items[fill[r] as usize] = item;
+            fill[r] += 1;
+        }
+        Lists { start, items }
+    }
+
+    fn of(&self, r: usize) -> &[u32] {
+        &self.items[self.start[r] as usize..self.start[r + 1] as usize]
+    }
+}
+
+const NOT_DIAGONAL: u32 = u32::MAX;
+
+/// Which element contributions each particle's right-hand side and each block of A sums:
+/// springs as `e << 1 | sign` (the b end, or an off-diagonal block, takes −), hinges as
+/// `h << 2 | k` (vertex k) and `h << 4 | a << 2 | b` (block (a, b)).
+struct Gather {
+    particle_springs: Lists,
+    particle_hinges: Lists,
+    slot_springs: Lists,
+    slot_hinges: Lists,
+    /// The particle whose diagonal block a slot is, or NOT_DIAGONAL.
+    diagonal_particle: Vec<u32>,
+}
+
+impl Gather {
+    fn new(
+        pattern: &BlockPattern,
+        springs: &[[u32; 2]],
+        spring_slots: &[[u32; 4]],
+        hinges: &[[u32; 4]],
+        hinge_slots: &[[u32; 16]],
+    ) -> Self {
+        let spring_ends = springs.iter().enumerate().flat_map(|(e, p)| {
+            [
+                (p[0] as usize, (e as u32) << 1),
+                (p[1] as usize, (e as u32) << 1 | 1),
+            ]
+        });
+        let hinge_vertices = hinges
+            .iter()
+            .enumerate()
+            .flat_map(|(h, v)| (0..4).map(move |k| (v[k] as usize, (h as u32) << 2 | k as u32)));
+        let spring_blocks = spring_slots.iter().enumerate().flat_map(|(e, s)| {
+            (0..4).map(move |k| (s[k] as usize, (e as u32) << 1 | (k == 1 || k == 2) as u32))
+        });
+        let hinge_blocks = hinge_slots
+            .iter()
+            .enumerate()
+            .flat_map(|(h, s)| (0..16).map(move |k| (s[k] as usize, (h as u32) << 4 | k as u32)));
+        let (n, nnz) = (pattern.rows(), pattern.cols.len());
+        let mut diagonal_particle = vec![NOT_DIAGONAL; nnz];
+        for (i, &d) in pattern.diagonal.iter().enumerate() {
+            diagonal_particle[d as usize] = i as u32;
+        }
+        Gather {
+            particle_springs: Lists::build(n, spring_ends),
+            particle_hinges: Lists::build(n, hinge_vertices),
+            slot_springs: Lists::build(nnz, spring_blocks),
+            slot_hinges: Lists::build(nnz, hinge_blocks),
+            diagonal_particle,
+        }
+    }
 }
 
 /// Zeroes the rows of pinned particles (the filter S of Baraff–Witkin).
@@ -99,11 +188,11 @@ impl ImplicitEuler {
         let edge_slots = (0..model.edges.len())
             .map(|e| pattern.element_slots::<2, 4>(&[model.edges.a[e], model.edges.b[e]]))
             .collect();
-        let spring_slots = pairs
+        let spring_slots: Vec<[u32; 4]> = pairs
             .iter()
             .map(|p| pattern.element_slots::<2, 4>(p))
             .collect();
-        let hinge_slots = model
+        let hinge_slots: Vec<[u32; 16]> = model
             .hinges
             .v
             .iter()
@@ -116,6 +205,13 @@ impl ImplicitEuler {
             .map(|v| pattern.element_slots::<3, 9>(v))
             .collect();
         let nnz = pattern.cols.len();
+        let gather = Gather::new(
+            &pattern,
+            &pairs,
+            &spring_slots,
+            &model.hinges.v,
+            &hinge_slots,
+        );
         let zeros = || vec![Vec3::zeros(); n];
         ImplicitEuler {
             tolerance,
@@ -123,12 +219,9 @@ impl ImplicitEuler {
             newton_iterations: newton_iterations.max(1),
             newton_tolerance,
             pattern,
-            spring_slots,
             edge_slots,
-            hinge_slots,
             triangle_slots,
             values: vec![Block::zeros(); nnz],
-            force: zeros(),
             rhs: zeros(),
             dv: zeros(),
             r: zeros(),
@@ -140,8 +233,13 @@ impl ImplicitEuler {
             velocity: zeros(),
             x1: zeros(),
             contacts: Contacts::default(),
+            gather,
+            spring_rhs: vec![Vec3::zeros(); pairs.len()],
+            spring_block: vec![Block::zeros(); pairs.len()],
             hinge_grad: vec![[Vec3::zeros(); 4]; model.hinges.v.len()],
-            angles: Vec::with_capacity(model.hinges.v.len()),
+            angles: vec![0.0; model.hinges.v.len()],
+            hinge_sigma: vec![0.0; model.hinges.v.len()],
+            hinge_mu: vec![0.0; model.hinges.v.len()],
             moments: Vec::with_capacity(model.hinges.v.len()),
             drag: vec![Default::default(); n],
         }
@@ -166,59 +264,149 @@ impl ImplicitEuler {
             });
     }
 
-    /// Elastic forces into `force` and stiffness K into `values`.
-    fn assemble(&mut self, model: &ClothModel, x: &[Vec3]) {
-        self.force.iter_mut().for_each(|f| *f = Vec3::zeros());
+    /// The system's elastic, bending-friction, gravity and mass parts at positions `x`: into
+    /// `rhs`, h (f(x) + M g) − h φ K u − h c g (g·u) (the friction of each hinge at the velocity
+    /// u), and into `values`, A = M + s K + h c g gᵀ, with s = ½h² + hβ. Every element is
+    /// evaluated in parallel into its own slots, then each particle and each block sums what its
+    /// elements left, in a fixed order (deterministic at any thread count).
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        &mut self,
+        model: &ClothModel,
+        x: &[Vec3],
+        u: &[Vec3],
+        v0: &[Vec3],
+        phi: f64,
+        h: f64,
+        scale: f64,
+        g: &Vec3,
+    ) {
+        let stretch = model.stretch();
+        let stretch_len = stretch.len();
+        let bend = &model.bend_springs;
+        self.spring_rhs
+            .par_iter_mut()
+            .zip(self.spring_block.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|(e, (r, block))| {
+                let (springs, i) = if e < stretch_len {
+                    (stretch, e)
+                } else {
+                    (bend, e - stretch_len)
+                };
+                let (fa, ke) = elements::spring(springs, i, x);
+                let (a, b) = (springs.a[i] as usize, springs.b[i] as usize);
+                *r = (fa - ke * (u[a] - u[b]) * phi) * h;
+                *block = ke * scale;
+            });
+        let hs = &model.hinges;
+        self.hinge_grad
+            .par_iter_mut()
+            .zip(self.angles.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|(i, (grad, delta))| {
+                let (theta, gi) = hinge::angle_and_gradient(&hs.v[i].map(|j| x[j as usize]));
+                *grad = gi;
+                *delta = elements::hinge_excess(theta, hs.rest_angle[i]);
+            });
+        elements::plate_moments(hs, &self.angles, &mut self.moments);
+        let (angles, moments, grads) = (&self.angles, &self.moments, &self.hinge_grad);
+        self.hinge_sigma
+            .par_iter_mut()
+            .zip(self.hinge_mu.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|(i, (sigma, mu))| {
+                let (tau, k) = match moments.get(i) {
+                    Some(&m) => m,
+                    None => elements::hinge_law(hs, i, angles[i], angles),
+                };
+                let gi = &grads[i];
+                let v = hs.v[i].map(|j| j as usize);
+                let rate = |vel: &[Vec3]| (0..4).map(|a| gi[a].dot(&vel[v[a]])).sum::<f64>();
+                // Bending hysteresis: a friction moment M = HB l opposing the fold's rate
+                // θ̇ = Σ gᵢ·vᵢ, regularised like contact friction: c = M / max(|θ̇₀|, θ̇_stick).
+                let c = if hs.hysteresis[i] > 0.0 {
+                    hs.hysteresis[i] / rate(v0).abs().max(STICK_RATE)
+                } else {
+                    0.0
+                };
+                *sigma = tau + (phi * k + c) * rate(u);
+                *mu = scale * k + h * c;
+            });
+        let gather = &self.gather;
+        let (spring_rhs, sigma) = (&self.spring_rhs, &self.hinge_sigma);
+        self.rhs
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(MIN_PAR_LEN)
+            .for_each(|(i, r)| {
+                let mut acc = g * (model.lumped_mass[i] * h);
+                for &item in gather.particle_springs.of(i) {
+                    let f = spring_rhs[(item >> 1) as usize];
+                    acc += if item & 1 == 0 { f } else { -f };
+                }
+                for &item in gather.particle_hinges.of(i) {
+                    let (hinge, k) = ((item >> 2) as usize, (item & 3) as usize);
+                    acc -= grads[hinge][k] * (h * sigma[hinge]);
+                }
+                *r = acc;
+            });
+        let (spring_block, mu) = (&self.spring_block, &self.hinge_mu);
+        let diagonal_of = &gather.diagonal_particle;
         self.values
             .par_iter_mut()
+            .enumerate()
             .with_min_len(MIN_PAR_LEN)
-            .for_each(|b| *b = Block::zeros());
-        let (f, k) = (&mut self.force, &mut self.values);
-        let mut slots = self.spring_slots.iter();
-        for springs in [model.stretch(), &model.bend_springs] {
-            for i in 0..springs.len() {
-                let (fa, ke) = elements::spring(springs, i, x);
-                f[springs.a[i] as usize] += fa;
-                f[springs.b[i] as usize] -= fa;
-                let s = slots.next().unwrap();
-                k[s[0] as usize] += ke;
-                k[s[1] as usize] -= ke;
-                k[s[2] as usize] -= ke;
-                k[s[3] as usize] += ke;
-            }
-        }
-        elements::hinge_angles(&model.hinges, x, &mut self.angles);
-        elements::plate_moments(&model.hinges, &self.angles, &mut self.moments);
-        for (i, s) in self.hinge_slots.iter().enumerate() {
-            let (fh, g, kh) = elements::hinge_at(&model.hinges, i, x, &self.angles, &self.moments);
-            self.hinge_grad[i] = g;
-            let v = model.hinges.v[i];
-            for a in 0..4 {
-                f[v[a] as usize] += fh[a];
-                let ga = g[a] * kh;
-                for b in 0..4 {
-                    k[s[a * 4 + b] as usize] += ga * g[b].transpose();
+            .for_each(|(slot, out)| {
+                let mut acc = match diagonal_of[slot] {
+                    NOT_DIAGONAL => Block::zeros(),
+                    i => Block::identity() * model.lumped_mass[i as usize],
+                };
+                for &item in gather.slot_springs.of(slot) {
+                    let b = &spring_block[(item >> 1) as usize];
+                    if item & 1 == 0 {
+                        acc += b;
+                    } else {
+                        acc -= b;
+                    }
                 }
-            }
-        }
+                for &item in gather.slot_hinges.of(slot) {
+                    let hinge = (item >> 4) as usize;
+                    let (a, b) = (((item >> 2) & 3) as usize, (item & 3) as usize);
+                    let gi = &grads[hinge];
+                    acc += gi[a] * gi[b].transpose() * mu[hinge];
+                }
+                *out = acc;
+            });
+        // The per-triangle membrane (an option): its elements scattered in order.
         let te = &model.membrane;
-        for (t, s) in self.triangle_slots.iter().enumerate() {
-            let v = te.v[t];
+        for (t, slots) in self.triangle_slots.iter().enumerate() {
+            let v = te.v[t].map(|j| j as usize);
             for &c in &te.conditions {
-                let (fs, g, ks) = elements::membrane(te, t, c, x);
+                let (fs, gr, ks) = elements::membrane(te, t, c, x);
+                let mut k = [[Block::zeros(); 3]; 3];
                 for a in 0..3 {
-                    f[v[a] as usize] += fs[a];
-                    let ga = g[a] * ks;
                     for b in 0..3 {
-                        k[s[a * 3 + b] as usize] += ga * g[b].transpose();
+                        k[a][b] = gr[a] * gr[b].transpose() * ks;
                     }
                 }
                 if let Some((block, w)) = elements::membrane_transverse(te, t, c, x) {
                     for a in 0..3 {
                         for b in 0..3 {
-                            k[s[a * 3 + b] as usize] += block * (w[a] * w[b]);
+                            k[a][b] += block * (w[a] * w[b]);
                         }
                     }
+                }
+                for a in 0..3 {
+                    let mut ku = Vec3::zeros();
+                    for b in 0..3 {
+                        ku += k[a][b] * u[v[b]];
+                        self.values[slots[a * 3 + b] as usize] += k[a][b] * scale;
+                    }
+                    self.rhs[v[a]] += (fs[a] - ku * phi) * h;
                 }
             }
         }
@@ -317,48 +505,33 @@ impl Solver for ImplicitEuler {
         // Newton on M(v₁ − v₀) = h f(x₁) + h M g − h D v₁: the first iterate linearises f at x₀
         // (Baraff–Witkin's one step); later ones at the current x₁, until the update moves no
         // particle by more than `newton_tolerance` of the shortest edge.
+        // A = M + (½h² + h β) K + h D_air, the air's drag linearised at v₀ (f = −D_air v).
+        let scale = 0.5 * h * h + h * beta;
         loop {
             let first = newton == 0;
             if first {
-                self.assemble(model, x0);
                 // rhs = h (f + M g) − h (β + h) K v₀.
-                sparse::multiply(&self.pattern, &self.values, v0, &mut self.q);
-                self.rhs
-                    .par_iter_mut()
-                    .zip(&self.force)
-                    .zip(&self.q)
-                    .zip(&model.lumped_mass)
-                    .with_min_len(MIN_PAR_LEN)
-                    .for_each(|(((b, f), kv), &m)| *b = (f + g * m) * h - kv * (h * (beta + h)));
+                self.assemble(model, x0, v0, v0, beta + h, h, scale, &g);
             } else {
-                self.predict(model, x0, v0, h);
-                let x1 = std::mem::take(&mut self.x1);
-                self.assemble(model, &x1);
-                self.x1 = x1;
                 // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀).
-                sparse::multiply(&self.pattern, &self.values, &self.velocity, &mut self.q);
+                self.predict(model, x0, v0, h);
+                let (x1, v1) = (
+                    std::mem::take(&mut self.x1),
+                    std::mem::take(&mut self.velocity),
+                );
+                self.assemble(model, &x1, &v1, v0, beta, h, scale, &g);
+                (self.x1, self.velocity) = (x1, v1);
                 self.rhs
                     .par_iter_mut()
-                    .zip(&self.force)
-                    .zip(&self.q)
                     .zip(&model.lumped_mass)
                     .zip(self.velocity.par_iter().zip(v0))
                     .with_min_len(MIN_PAR_LEN)
-                    .for_each(|((((b, f), kv), &m), (v1, v0))| {
-                        *b = (f + g * m) * h - kv * (h * beta) - (v1 - v0) * m
-                    });
+                    .for_each(|((b, &m), (v1, v0))| *b -= (v1 - v0) * m);
             }
-            // A = M + (½h² + h β) K + h D_air, the air's drag linearised at v₀ (f = −D_air v).
-            let scale = 0.5 * h * h + h * beta;
-            self.values
-                .par_iter_mut()
-                .with_min_len(MIN_PAR_LEN)
-                .for_each(|b| *b *= scale);
-            for (i, &m) in model.lumped_mass.iter().enumerate() {
-                let d = self.pattern.diagonal[i] as usize;
-                self.values[d] += Block::identity() * m;
-                if air {
+            if air {
+                for i in 0..model.particle_count() {
                     // f = b − D v₁: D into the matrix, b − D v into the right-hand side.
+                    let d = self.pattern.diagonal[i] as usize;
                     let drag = &self.drag[i];
                     self.values[d] += drag.d * h;
                     self.rhs[i] += (drag.b - drag.d * self.velocity[i]) * h;
@@ -388,26 +561,6 @@ impl Solver for ImplicitEuler {
                 let ct = self.contacts.friction[j] * fnorm / vt0.max(STICK_SPEED);
                 self.values[d] += tangent * (h * ct);
                 self.rhs[i] -= tangent * (self.velocity[i] - vs) * (h * ct);
-            }
-            // Bending hysteresis: a friction moment M = HB l opposing each fold's rate θ̇ = Σ gᵢ·vᵢ,
-            // regularised like contact friction: f = −c g (g·v), c = M / max(|θ̇₀|, θ̇_stick).
-            for (i, s) in self.hinge_slots.iter().enumerate() {
-                let moment = model.hinges.hysteresis[i];
-                if moment <= 0.0 {
-                    continue;
-                }
-                let g = &self.hinge_grad[i];
-                let v = model.hinges.v[i].map(|j| j as usize);
-                let rate = |vel: &[Vec3]| (0..4).map(|a| g[a].dot(&vel[v[a]])).sum::<f64>();
-                let c = moment / rate(v0).abs().max(STICK_RATE);
-                let push = rate(&self.velocity) * h * c;
-                for a in 0..4 {
-                    self.rhs[v[a]] -= g[a] * push;
-                    let ga = g[a] * (h * c);
-                    for b in 0..4 {
-                        self.values[s[a * 4 + b] as usize] += ga * g[b].transpose();
-                    }
-                }
             }
             // Edge contacts: the same at a point x_p = (1 − t) x_a + t x_b of the edge, the
             // force shared by its ends with weights w = (1 − t, t), the stiffness as w wᵀ ⊗ K.
