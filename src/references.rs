@@ -44,6 +44,7 @@ pub fn model(name: &str, segments: usize) -> anyhow::Result<ClothModel> {
     Ok(match name {
         "catenary" => catenary_model(segments, 1.2).1,
         "cantilever" => cantilever_model(segments).1,
+        "stretch" => stretch_model(segments).1,
         other => anyhow::bail!("no model for reference `{other}`"),
     })
 }
@@ -356,19 +357,9 @@ fn tip_drop(mesh: &TriMesh, w: &World) -> f64 {
 /// A 2 cm × 40 cm strip hanging from its top edge: its length grows by ρ g H² / (2 k₁), with
 /// k₁ the strip's stretch stiffness along its length (N/m), here the material's stretch.
 pub fn static_stretch(settings: &SolverSettings, segments: usize) -> Result<Outcome, Unstable> {
-    let (height, width) = (0.4, 0.02);
-    let mesh = sheet(1, segments, |u, v| {
-        Vec3::new(width * u, 1.0 - height * v, 0.0)
-    });
-    let material = Material {
-        bending: 0.0,
-        bending_hysteresis: 0.0,
-        ..Material::cotton()
-    };
-    let top: Vec<u32> = (0..mesh.positions.len() as u32)
-        .filter(|&i| mesh.positions[i as usize].y > 1.0 - 1e-9)
-        .collect();
-    let model = ClothModel::new(&mesh, &material, &top, BendingModel::None).expect("valid strip");
+    let (mesh, model) = stretch_model(segments);
+    let material = model.material.clone();
+    let height = STRETCH_HEIGHT;
     let start = Instant::now();
     let mut w = world(settings, settling_air());
     w.add_cloth("strip", model);
@@ -386,6 +377,26 @@ pub fn static_stretch(settings: &SolverSettings, segments: usize) -> Result<Outc
     Ok(outcome(
         "stretch", settings, segments, drop, expected, start, frames,
     ))
+}
+
+const STRETCH_HEIGHT: f64 = 0.4;
+
+/// The static-stretch strip: 2 cm × 40 cm of cotton without bending, its top edge pinned.
+pub fn stretch_model(segments: usize) -> (TriMesh, ClothModel) {
+    let (height, width) = (STRETCH_HEIGHT, 0.02);
+    let mesh = sheet(1, segments, |u, v| {
+        Vec3::new(width * u, 1.0 - height * v, 0.0)
+    });
+    let material = Material {
+        bending: 0.0,
+        bending_hysteresis: 0.0,
+        ..Material::cotton()
+    };
+    let top: Vec<u32> = (0..mesh.positions.len() as u32)
+        .filter(|&i| mesh.positions[i as usize].y > 1.0 - 1e-9)
+        .collect();
+    let model = ClothModel::new(&mesh, &material, &top, BendingModel::None).expect("valid strip");
+    (mesh, model)
 }
 
 /// A sheet falls for 2 s in vacuum: the centre of mass's drop against g t²/2.

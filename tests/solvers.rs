@@ -132,6 +132,26 @@ fn position_based_solvers_meet_the_static_references() {
     }
 }
 
+/// Explicit Euler just above its stability limit (1.1 × the substeps `stable_step` asks for)
+/// meets the static references too: slowly (tens of thousands of substeps per frame on these
+/// fine strips), but exactly as far as the discretisation allows (the stretch strip at 20
+/// segments is 2.2 % off for every solver).
+#[test]
+fn explicit_meets_the_static_references() {
+    use weft::references::model;
+    use weft_core::solver::explicit::stable_step;
+    let at_limit = |name: &str, segments: usize| {
+        let needed = (1.0 / 25.0 / stable_step(&model(name, segments).unwrap())).ceil();
+        settings(Method::Explicit, (1.1 * needed) as usize, 1)
+    };
+    let tip = references::cantilever(&at_limit("cantilever", 10), 10).unwrap();
+    assert!(tip.relative_error < 0.03, "{tip:?}");
+    let stretch = references::static_stretch(&at_limit("stretch", 20), 20).unwrap();
+    assert!(stretch.relative_error < 0.03, "{stretch:?}");
+    let sag = references::catenary(&at_limit("catenary", 20), 20, 1.2).unwrap();
+    assert!(sag.relative_error < 0.01, "{sag:?}");
+}
+
 /// XPBD with too few iterations is softer than its stiffness says: the hanging strip stretches
 /// several times further than with converged iterations.
 #[test]
