@@ -98,6 +98,103 @@ pub fn multiply(p: &BlockPattern, values: &[Block], x: &[Vec3], y: &mut [Vec3]) 
         });
 }
 
+/// The number of fixed chunks `n` rows are summed in (one partial sum each).
+pub fn chunks(n: usize) -> usize {
+    n.div_ceil(ROWS_PER_TASK)
+}
+
+/// q = S A c and returns c·q (S zeroes the rows of `pinned` particles): one pass of the
+/// conjugate-gradient iteration. Partial sums in fixed chunks, as in `dot`.
+pub fn multiply_filtered_dot(
+    p: &BlockPattern,
+    values: &[Block],
+    c: &[Vec3],
+    q: &mut [Vec3],
+    pinned: &[bool],
+    partials: &mut [f64],
+) -> f64 {
+    partials
+        .par_iter_mut()
+        .zip(q.par_chunks_mut(ROWS_PER_TASK))
+        .enumerate()
+        .for_each(|(chunk, (partial, qs))| {
+            let first = chunk * ROWS_PER_TASK;
+            let mut sum = 0.0;
+            for (k, qi) in qs.iter_mut().enumerate() {
+                let i = first + k;
+                if pinned[i] {
+                    *qi = Vec3::zeros();
+                    continue;
+                }
+                let (s, e) = (p.row_start[i] as usize, p.row_start[i + 1] as usize);
+                let mut acc = Vec3::zeros();
+                for slot in s..e {
+                    acc += values[slot] * c[p.cols[slot] as usize];
+                }
+                *qi = acc;
+                sum += acc.dot(&c[i]);
+            }
+            *partial = sum;
+        });
+    partials.iter().sum()
+}
+
+/// The rest of a conjugate-gradient iteration but the product, in one pass: x += α c,
+/// r −= α q, s = S P r (P the block preconditioner), and returns r·s.
+#[allow(clippy::too_many_arguments)]
+pub fn step_and_precondition(
+    alpha: f64,
+    c: &[Vec3],
+    q: &[Vec3],
+    x: &mut [Vec3],
+    r: &mut [Vec3],
+    s: &mut [Vec3],
+    preconditioner: &[Block],
+    pinned: &[bool],
+    partials: &mut [f64],
+) -> f64 {
+    partials
+        .par_iter_mut()
+        .zip(x.par_chunks_mut(ROWS_PER_TASK))
+        .zip(r.par_chunks_mut(ROWS_PER_TASK))
+        .zip(s.par_chunks_mut(ROWS_PER_TASK))
+        .enumerate()
+        .for_each(|(chunk, (((partial, xs), rs), ss))| {
+            let first = chunk * ROWS_PER_TASK;
+            let mut sum = 0.0;
+            for k in 0..xs.len() {
+                let i = first + k;
+                xs[k] += c[i] * alpha;
+                rs[k] -= q[i] * alpha;
+                ss[k] = if pinned[i] {
+                    Vec3::zeros()
+                } else {
+                    preconditioner[i] * rs[k]
+                };
+                sum += rs[k].dot(&ss[k]);
+            }
+            *partial = sum;
+        });
+    partials.iter().sum()
+}
+
+/// c = S (s + β c).
+pub fn next_direction(c: &mut [Vec3], s: &[Vec3], beta: f64, pinned: &[bool]) {
+    c.par_chunks_mut(ROWS_PER_TASK)
+        .enumerate()
+        .for_each(|(chunk, cs)| {
+            let first = chunk * ROWS_PER_TASK;
+            for (k, ci) in cs.iter_mut().enumerate() {
+                let i = first + k;
+                *ci = if pinned[i] {
+                    Vec3::zeros()
+                } else {
+                    s[i] + *ci * beta
+                };
+            }
+        });
+}
+
 /// Σ a_i · b_i, summed in fixed chunks and then in order, so the result does not depend on the
 /// thread count or on scheduling (bit-identical bakes).
 pub fn dot(a: &[Vec3], b: &[Vec3]) -> f64 {

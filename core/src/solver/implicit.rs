@@ -45,6 +45,8 @@ pub struct ImplicitEuler {
     q: Vec<Vec3>,
     s: Vec<Vec3>,
     preconditioner: Vec<Block>,
+    /// One partial sum per fixed chunk of rows (for the solve's dot products).
+    partials: Vec<f64>,
     previous: Vec<Vec3>,
     /// The Newton iterate v₁ and its end-of-substep positions x₁.
     velocity: Vec<Vec3>,
@@ -229,6 +231,7 @@ impl ImplicitEuler {
             q: zeros(),
             s: zeros(),
             preconditioner: vec![Block::zeros(); n],
+            partials: vec![0.0; sparse::chunks(n)],
             previous: zeros(),
             velocity: zeros(),
             x1: zeros(),
@@ -420,7 +423,6 @@ impl ImplicitEuler {
                 .try_inverse()
                 .unwrap_or_else(Block::identity);
         }
-        let pinned = pinned;
         let filter = |v: &mut [Vec3]| filter(v, pinned);
         // Start from S Δv_previous (warm start; pinned rows stay zero).
         filter(&mut self.dv);
@@ -446,34 +448,36 @@ impl ImplicitEuler {
         filter(&mut self.s);
         let target = self.tolerance * self.tolerance * sparse::dot(&self.rhs, &self.s);
         let mut iterations = 0;
+        let partials = &mut self.partials;
         while iterations < self.max_iterations && delta > target {
-            sparse::multiply(p, &self.values, &self.c, &mut self.q);
-            filter(&mut self.q);
-            let cq = sparse::dot(&self.c, &self.q);
+            // Three passes an iteration (product, update, direction), each summing in fixed
+            // chunks: few synchronisations, and the same bits at any thread count.
+            let cq = sparse::multiply_filtered_dot(
+                p,
+                &self.values,
+                &self.c,
+                &mut self.q,
+                pinned,
+                partials,
+            );
             if cq <= 0.0 {
                 break;
             }
             let alpha = delta / cq;
-            self.dv
-                .par_iter_mut()
-                .zip(&self.c)
-                .with_min_len(MIN_PAR_LEN)
-                .for_each(|(x, c)| *x += c * alpha);
-            self.r
-                .par_iter_mut()
-                .zip(&self.q)
-                .with_min_len(MIN_PAR_LEN)
-                .for_each(|(r, q)| *r -= q * alpha);
-            precondition(&self.preconditioner, &self.r, &mut self.s);
-            let next = sparse::dot(&self.r, &self.s);
+            let next = sparse::step_and_precondition(
+                alpha,
+                &self.c,
+                &self.q,
+                &mut self.dv,
+                &mut self.r,
+                &mut self.s,
+                &self.preconditioner,
+                pinned,
+                partials,
+            );
             let beta = next / delta;
             delta = next;
-            self.c
-                .par_iter_mut()
-                .zip(&self.s)
-                .with_min_len(MIN_PAR_LEN)
-                .for_each(|(c, s)| *c = s + *c * beta);
-            filter(&mut self.c);
+            sparse::next_direction(&mut self.c, &self.s, beta, pinned);
             iterations += 1;
         }
         iterations
