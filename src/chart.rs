@@ -39,8 +39,10 @@ pub struct ChartPoint {
 }
 
 /// The settings each solver is charted at, cheapest first. Explicit Euler starts just above its
-/// stability limit for the scene's model (found from `stable_step`).
-pub fn ladder(method: Method, stable_substeps: usize) -> Vec<SolverSettings> {
+/// stability limit for the scene's model (found from `stable_step`). `settling` scenes (the
+/// static references) give XPBD the small steps it needs to reach a stiff strip's shape; on
+/// the tablecloth, whose cloth is still moving, it climbs in iterations as well.
+pub fn ladder(method: Method, stable_substeps: usize, settling: bool) -> Vec<SolverSettings> {
     let with = |substeps: usize, iterations: usize| SolverSettings {
         method,
         substeps,
@@ -51,7 +53,10 @@ pub fn ladder(method: Method, stable_substeps: usize) -> Vec<SolverSettings> {
         Method::Implicit => [2, 4, 8, 16, 32].map(|s| with(s, 10)).to_vec(),
         // XPBD reaches a stiff strip's static shape only with small steps (one sweep per
         // substep is accurate once h² W″ Σ w|∇C|² ≪ 1), so its ladder climbs in substeps.
-        Method::Xpbd => [(16, 10), (64, 4), (256, 1), (1024, 1), (2048, 1)]
+        Method::Xpbd if settling => [(16, 10), (64, 4), (256, 1), (1024, 1), (2048, 1)]
+            .map(|(s, i)| with(s, i))
+            .to_vec(),
+        Method::Xpbd => [(8, 10), (16, 10), (32, 10), (64, 20), (128, 20)]
             .map(|(s, i)| with(s, i))
             .to_vec(),
         Method::Vbd => [(4, 10), (8, 10), (16, 20), (32, 20), (64, 20)]
@@ -124,7 +129,7 @@ pub fn run(scene: &str, methods: &[Method], subdivisions: usize) -> Result<Vec<C
             points.push(skipped(scene, method, subdivisions, needed, why));
             continue;
         }
-        for settings in ladder(method, needed) {
+        for settings in ladder(method, needed, !tablecloth) {
             let mut point = skipped(
                 scene,
                 method,
