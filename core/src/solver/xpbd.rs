@@ -7,13 +7,18 @@
 //!
 //! with α̃ = α/h² and wᵢ = 1/mᵢ. λ is accumulated across the iterations of a substep (resetting
 //! it each iteration is the known bug that makes stiffness depend on the iteration count).
+//!
 //! Rayleigh damping (f = −β K v) is a separate implicit sweep over the elements on the
-//! velocities, ∇C·Δv = −h β W″ ∇C·v / (1 + h β W″ Σ wᵢ|∇ᵢC|²) per element, not XPBD's γ = β/h
-//! inside the projection: that γ grows as 1/h and slows every projection by 1/(1 + γ), so the
-//! damped solve never reached a stiff strip's static shape (a cantilever sagged 47 % too far at
-//! 256 substeps × 1 iteration, against 0.9 % at 1024 × 1 with the separate sweep). Contact is the same penalty spring as elsewhere, as a one-sided
-//! constraint of compliance 1/(m ω²), and friction is positional Coulomb bounded by its λ.
-//! Constraints are projected in Gauss–Seidel order, one after another (serial).
+//! velocities before the prediction, ∇C·Δv = −h β W″ ∇C·v / (1 + h β W″ Σ wᵢ|∇ᵢC|²) per
+//! element, not XPBD's γ = β/h inside the projection: that γ grows as 1/h and slows every
+//! projection by 1/(1 + γ), so the damped solve never reached a stiff strip's static shape (a
+//! cantilever sagged 47 % too far at 256 substeps × 1 iteration; with the separate sweep it is
+//! 0.9 % off at 1024 × 1). XPBD converges as the substeps grow, once h² W″ Σ wᵢ|∇ᵢC|² ≪ 1 for
+//! the stiffest element; on a fine, stiff strip that is thousands of substeps a frame.
+//!
+//! Contact is the same penalty spring as elsewhere, as a one-sided constraint of compliance
+//! 1/(m ω²), and friction is positional Coulomb bounded by its λ. Constraints are projected in
+//! Gauss–Seidel order, one after another (serial).
 
 use super::{Environment, Solver, StepStats};
 use crate::contact::{Contacts, CONTACT_FREQUENCY};
