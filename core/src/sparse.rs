@@ -80,6 +80,38 @@ impl BlockPattern {
     }
 }
 
+/// A compressed list per row (a particle, a block slot): row r's items are
+/// `items[start[r]..start[r + 1]]`, in the order they were given.
+#[derive(Clone, Debug, Default)]
+pub struct Lists<T> {
+    start: Vec<u32>,
+    items: Vec<T>,
+}
+
+impl<T: Copy + Default> Lists<T> {
+    /// From (row, item) pairs (iterated twice: once to count, once to fill).
+    pub fn build(rows: usize, entries: impl Iterator<Item = (usize, T)> + Clone) -> Self {
+        let mut start = vec![0u32; rows + 1];
+        for (r, _) in entries.clone() {
+            start[r + 1] += 1;
+        }
+        for r in 0..rows {
+            start[r + 1] += start[r];
+        }
+        let mut fill = start.clone();
+        let mut items = vec![T::default(); start[rows] as usize];
+        for (r, item) in entries {
+            items[fill[r] as usize] = item;
+            fill[r] += 1;
+        }
+        Lists { start, items }
+    }
+
+    pub fn of(&self, r: usize) -> &[T] {
+        &self.items[self.start[r] as usize..self.start[r + 1] as usize]
+    }
+}
+
 /// y = A x.
 pub fn multiply(p: &BlockPattern, values: &[Block], x: &[Vec3], y: &mut [Vec3]) {
     y.par_chunks_mut(ROWS_PER_TASK)

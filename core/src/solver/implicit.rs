@@ -20,7 +20,7 @@ use super::{Environment, Solver, StepStats};
 use crate::contact::{self, Contacts, STICK_SPEED};
 use crate::hinge;
 use crate::model::ClothModel;
-use crate::sparse::{self, Block, BlockPattern, MIN_PAR_LEN};
+use crate::sparse::{self, Block, BlockPattern, Lists, MIN_PAR_LEN};
 use crate::state::ClothState;
 use crate::Vec3;
 use crate::{elements, forces};
@@ -69,46 +69,16 @@ pub struct ImplicitEuler {
     drag: Vec<forces::Drag>,
 }
 
-/// A compressed list per row (particle or block slot).
-#[derive(Clone, Debug, Default)]
-struct Lists {
-    start: Vec<u32>,
-    items: Vec<u32>,
-}
-
-impl Lists {
-    fn build(rows: usize, entries: impl Iterator<Item = (usize, u32)> + Clone) -> Self {
-        let mut start = vec![0u32; rows + 1];
-        for (r, _) in entries.clone() {
-            start[r + 1] += 1;
-        }
-        for r in 0..rows {
-            start[r + 1] += start[r];
-        }
-        let mut fill = start.clone();
-        let mut items = vec![0u32; start[rows] as usize];
-        for (r, item) in entries {
-            items[fill[r] as usize] = item;
-            fill[r] += 1;
-        }
-        Lists { start, items }
-    }
-
-    fn of(&self, r: usize) -> &[u32] {
-        &self.items[self.start[r] as usize..self.start[r + 1] as usize]
-    }
-}
-
 const NOT_DIAGONAL: u32 = u32::MAX;
 
 /// Which element contributions each particle's right-hand side and each block of A sums:
 /// springs as `e << 1 | sign` (the b end, or an off-diagonal block, takes −), hinges as
 /// `h << 2 | k` (vertex k) and `h << 4 | a << 2 | b` (block (a, b)).
 struct Gather {
-    particle_springs: Lists,
-    particle_hinges: Lists,
-    slot_springs: Lists,
-    slot_hinges: Lists,
+    particle_springs: Lists<u32>,
+    particle_hinges: Lists<u32>,
+    slot_springs: Lists<u32>,
+    slot_hinges: Lists<u32>,
     /// The particle whose diagonal block a slot is, or NOT_DIAGONAL.
     diagonal_particle: Vec<u32>,
 }

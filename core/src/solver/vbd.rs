@@ -17,7 +17,7 @@ use crate::contact::{self, Contacts, STICK_SPEED};
 use crate::elements;
 use crate::forces;
 use crate::model::ClothModel;
-use crate::sparse::{Block, MIN_PAR_LEN};
+use crate::sparse::{Block, Lists, MIN_PAR_LEN};
 use crate::state::ClothState;
 use crate::Vec3;
 
@@ -28,32 +28,18 @@ const STICK_RATE: f64 = 1e-2;
 const CHEBYSHEV_RHO: f64 = 0.9;
 
 /// The elements around one vertex, as (element, the vertex's place in it).
-#[derive(Clone, Debug, Default)]
-struct Around {
-    start: Vec<u32>,
-    items: Vec<(u32, u8)>,
-}
+type Around = Lists<(u32, u8)>;
 
-impl Around {
-    fn build(n: usize, elements: impl Iterator<Item = Vec<u32>>) -> Self {
-        let mut lists: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
-        for (e, vs) in elements.enumerate() {
-            for (k, &v) in vs.iter().enumerate() {
-                lists[v as usize].push((e as u32, k as u8));
-            }
-        }
-        let mut a = Around::default();
-        a.start.push(0);
-        for l in lists {
-            a.items.extend(l);
-            a.start.push(a.items.len() as u32);
-        }
-        a
-    }
-
-    fn of(&self, i: usize) -> &[(u32, u8)] {
-        &self.items[self.start[i] as usize..self.start[i + 1] as usize]
-    }
+fn around(n: usize, elements: impl Iterator<Item = Vec<u32>>) -> Around {
+    let entries: Vec<(usize, (u32, u8))> = elements
+        .enumerate()
+        .flat_map(|(e, vs)| {
+            vs.into_iter()
+                .enumerate()
+                .map(move |(k, v)| (v as usize, (e as u32, k as u8)))
+        })
+        .collect();
+    Lists::build(n, entries.into_iter())
 }
 
 /// Greedy colouring: vertices that share an element get different colours.
@@ -136,10 +122,10 @@ impl VertexBlockDescent {
         VertexBlockDescent {
             iterations: iterations.max(1),
             colours: colour_vertices(model),
-            springs: Around::build(n, pairs(model.stretch()).into_iter()),
-            bend_springs: Around::build(n, pairs(&model.bend_springs).into_iter()),
-            hinges: Around::build(n, model.hinges.v.iter().map(|v| v.to_vec())),
-            triangles: Around::build(n, model.membrane.v.iter().map(|v| v.to_vec())),
+            springs: around(n, pairs(model.stretch()).into_iter()),
+            bend_springs: around(n, pairs(&model.bend_springs).into_iter()),
+            hinges: around(n, model.hinges.v.iter().map(|v| v.to_vec())),
+            triangles: around(n, model.membrane.v.iter().map(|v| v.to_vec())),
             inertia_target: vec![Vec3::zeros(); n],
             previous: vec![Vec3::zeros(); n],
             drag: vec![Default::default(); n],

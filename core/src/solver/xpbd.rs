@@ -130,7 +130,7 @@ fn project<const N: usize>(
 
 impl Xpbd {
     /// Rayleigh damping, one Gauss–Seidel sweep of `damp` over every element at positions `x`.
-    fn damp(&mut self, model: &ClothModel, x: &[Vec3], v: &mut [Vec3], hb: f64) {
+    fn damp_velocities(&mut self, model: &ClothModel, x: &[Vec3], v: &mut [Vec3], hb: f64) {
         let w = &self.inverse_mass;
         for springs in [model.stretch(), &model.bend_springs] {
             for e in 0..springs.len() {
@@ -201,7 +201,7 @@ impl Solver for Xpbd {
         // just projected onto, and that feeds back (it went unstable).
         let hb = h * model.material.damping;
         if hb > 0.0 {
-            self.damp(model, x, v, hb);
+            self.damp_velocities(model, x, v, hb);
         }
         // A pin moves as it is driven (a body carrying it); a fixed one has v = 0.
         for i in 0..n {
