@@ -346,12 +346,23 @@ pub fn settled_tip(
 
 /// How far the free end (the last column) has dropped, m.
 fn tip_drop(mesh: &TriMesh, w: &World) -> f64 {
-    let end = &mesh.groups["edge_u1"];
-    let x = &w.cloths[0].state.positions;
-    end.iter()
+    mean_drop(mesh, &w.cloths[0].state.positions, &mesh.groups["edge_u1"])
+}
+
+/// How far `particles` have dropped on average from their rest height in `mesh`, m.
+pub fn mean_drop(mesh: &TriMesh, x: &[Vec3], particles: &[u32]) -> f64 {
+    particles
+        .iter()
         .map(|&i| mesh.positions[i as usize].y - x[i as usize].y)
         .sum::<f64>()
-        / end.len() as f64
+        / particles.len() as f64
+}
+
+/// The particles of `mesh` at or below height `y` (a hanging strip's bottom row).
+pub fn at_or_below(mesh: &TriMesh, y: f64) -> Vec<u32> {
+    (0..mesh.positions.len() as u32)
+        .filter(|&i| mesh.positions[i as usize].y < y + 1e-9)
+        .collect()
 }
 
 /// A 2 cm × 40 cm strip hanging from its top edge: its length grows by ρ g H² / (2 k₁), with
@@ -365,14 +376,7 @@ pub fn static_stretch(settings: &SolverSettings, segments: usize) -> Result<Outc
     w.add_cloth("strip", model);
     let frames = settle(&mut w, 1e-6, 25, 500)?;
     let x = &w.cloths[0].state.positions;
-    let bottom: Vec<usize> = (0..x.len())
-        .filter(|&i| mesh.positions[i].y < 1.0 - height + 1e-9)
-        .collect();
-    let drop = bottom
-        .iter()
-        .map(|&i| mesh.positions[i].y - x[i].y)
-        .sum::<f64>()
-        / bottom.len() as f64;
+    let drop = mean_drop(&mesh, x, &at_or_below(&mesh, 1.0 - height));
     let expected = material.density * 9.81 * height * height / (2.0 * material.stretch);
     Ok(outcome(
         "stretch", settings, segments, drop, expected, start, frames,

@@ -598,6 +598,15 @@ fn expected_bending(material: &Material, weft: bool, k: f64) -> anyhow::Result<f
     )
 }
 
+/// The preset's material for a Kawabata specimen whose test direction runs along U: a weft test
+/// turns the grain by 90°.
+fn kawabata_material(preset: &Preset, weft: bool) -> Material {
+    Material {
+        grain_angle: preset.material.grain_angle + if weft { 90.0 } else { 0.0 },
+        ..preset.material.clone()
+    }
+}
+
 /// The Kawabata pure-bending test (KES-FB2) on a specimen `length` long between its clamps
 /// (1 cm, as the instrument) and 2 cm wide, with `segments` elements along its length: both
 /// clamps hold two columns of particles on an arc of curvature K, the rest is settled without
@@ -615,9 +624,7 @@ pub fn kawabata_bending(
     use weft_core::{mesh::sheet, ClothModel, Vec3};
     let material = Material {
         bending_hysteresis: 0.0,
-        // The curvature runs along U; a weft test turns the grain.
-        grain_angle: preset.material.grain_angle + if weft { 90.0 } else { 0.0 },
-        ..preset.material.clone()
+        ..kawabata_material(preset, weft)
     };
     let (length, width) = (0.01, 0.02);
     let n = segments.max(4);
@@ -673,10 +680,7 @@ pub fn kawabata_shear(
     weft: bool,
 ) -> anyhow::Result<KawabataTest> {
     use weft_core::{mesh::sheet, ClothModel, Vec3};
-    let material = Material {
-        grain_angle: preset.material.grain_angle + if weft { 90.0 } else { 0.0 },
-        ..preset.material.clone()
-    };
+    let material = kawabata_material(preset, weft);
     let (gap, width) = (0.05, 0.2);
     let n = segments.max(4);
     // Clamps along U (x) at v = 0 and v = 1; the yarns between them run along V.

@@ -258,14 +258,8 @@ fn the_quintic_law_hangs_as_its_integral_says() {
         w.step_frame(0.04).unwrap();
     }
     let x = &w.cloths[0].state.positions;
-    let bottom: Vec<usize> = (0..x.len())
-        .filter(|&i| mesh.positions[i].y < 1.0 - h + 1e-9)
-        .collect();
-    let grown = bottom
-        .iter()
-        .map(|&i| mesh.positions[i].y - x[i].y)
-        .sum::<f64>()
-        / bottom.len() as f64;
+    let grown =
+        weft::references::mean_drop(&mesh, x, &weft::references::at_or_below(&mesh, 1.0 - h));
     let rho_g = material.density * 9.81;
     let expected = e0 * (rho_g / (e * e0)).powf(0.25) * h.powf(1.25) / 1.25;
     assert!(
