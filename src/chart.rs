@@ -1,6 +1,6 @@
 //! `weft chart`: speed against accuracy. Every solver runs a reference scene at a ladder of
 //! substep (and iteration) counts; each run gives a wall time and an error against the analytic
-//! answer (cantilever, catenary) or a converged run (tablecloth: implicit Euler at 64 substeps,
+//! answer (cantilever, the cantilever with bending hysteresis, catenary) or a converged run (tablecloth: implicit Euler at 64 substeps,
 //! on one specimen or an ensemble of them, as its folds are chaotic).
 //! The points go to CSV and JSON, and to an SVG and a PNG of error against time, one curve per
 //! solver: the lower left is better, and the curve's lower-left edge is what each solver can do.
@@ -18,7 +18,7 @@ use weft_core::{Method, SolverSettings, Vec3};
 use crate::{bench, references};
 
 /// The scenes `weft chart` knows.
-pub const SCENES: &[&str] = &["tablecloth", "cantilever", "catenary"];
+pub const SCENES: &[&str] = &["tablecloth", "cantilever", "hysteresis", "catenary"];
 
 /// One run of the chart.
 #[derive(Clone, Debug, Serialize)]

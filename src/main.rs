@@ -125,7 +125,8 @@ struct StabilityArgs {
 
 #[derive(Args)]
 struct ChartArgs {
-    /// Reference scene: tablecloth, cantilever or catenary.
+    /// Reference scene: tablecloth, cantilever, hysteresis (the cantilever with bending
+    /// hysteresis, loaded slowly) or catenary.
     #[arg(default_value = "cantilever")]
     scene: String,
     /// Subdivisions of the cloth (a side of the tablecloth, the length of a strip).

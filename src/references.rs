@@ -37,13 +37,26 @@ pub struct Outcome {
 }
 
 /// The reference problems by name, for the command line.
-pub const NAMES: &[&str] = &["catenary", "cantilever", "stretch", "free-fall"];
+pub const NAMES: &[&str] = &[
+    "catenary",
+    "cantilever",
+    "hysteresis",
+    "stretch",
+    "free-fall",
+];
 
 /// The model reference `name` simulates at `segments` (for step-size estimates).
 pub fn model(name: &str, segments: usize) -> anyhow::Result<ClothModel> {
     Ok(match name {
         "catenary" => catenary_model(segments, 1.2).1,
         "cantilever" => cantilever_model(segments).1,
+        "hysteresis" => {
+            let material = Material {
+                bending_hysteresis: HYSTERESIS,
+                ..cantilever_material()
+            };
+            strip_model(segments, CANTILEVER_LENGTH, &material).1
+        }
         "stretch" => stretch_model(segments).1,
         other => anyhow::bail!("no model for reference `{other}`"),
     })
@@ -54,6 +67,7 @@ pub fn run(name: &str, settings: &SolverSettings, segments: usize) -> anyhow::Re
     Ok(match name {
         "catenary" => catenary(settings, segments, 1.2)?,
         "cantilever" => cantilever(settings, segments)?,
+        "hysteresis" => hysteresis_cantilever(settings, segments, HYSTERESIS)?,
         "stretch" => static_stretch(settings, segments)?,
         "free-fall" => free_fall(settings, segments)?,
         other => anyhow::bail!("unknown reference `{other}` (known: {})", NAMES.join(", ")),
@@ -205,7 +219,7 @@ pub fn elastica_tip(length: f64, b: f64, q: f64) -> f64 {
 
 /// The cantilever's tip as (horizontal reach, deflection), m: see `elastica_tip`.
 pub fn elastica_tip_position(length: f64, b: f64, q: f64) -> (f64, f64) {
-    elastica_with_root(length, 0.0, b, q)
+    elastica_with_root(length, 0.0, b, 0.0, q)
 }
 
 /// What a strip of `segments` elements clamped at a column of particles is compared with: the
@@ -213,13 +227,28 @@ pub fn elastica_tip_position(length: f64, b: f64, q: f64) -> (f64, f64) {
 /// a cell reaching half an element back into the clamp), so the elastica of `length` + ds/2 whose
 /// first ds/2 carries no load, its tip (reach, deflection) measured from the end of that part.
 pub fn strip_elastica(length: f64, segments: usize, b: f64, q: f64) -> (f64, f64) {
+    strip_elastica_with_hysteresis(length, segments, b, 0.0, q)
+}
+
+/// `strip_elastica` for a fabric with bending hysteresis `hb` (a friction moment per width,
+/// N·m/m) loaded from straight, slowly: every section bends one way only, so friction opposes
+/// it all along and the section stops where its moment exceeds the elastic one by the friction,
+/// B θ′ = max(M − HB, 0) (the loading branch of the moment–curvature loop). Where the weight's
+/// moment is below HB (near the tip) the strip stays straight.
+pub fn strip_elastica_with_hysteresis(
+    length: f64,
+    segments: usize,
+    b: f64,
+    hb: f64,
+    q: f64,
+) -> (f64, f64) {
     let half = 0.5 * length / segments as f64;
-    elastica_with_root(length + half, half, b, q)
+    elastica_with_root(length + half, half, b, hb, q)
 }
 
 /// The elastica of `length` loaded with `q` beyond its first `unloaded` metres, tip position
 /// from the point at `unloaded`.
-fn elastica_with_root(length: f64, unloaded: f64, b: f64, q: f64) -> (f64, f64) {
+fn elastica_with_root(length: f64, unloaded: f64, b: f64, hb: f64, q: f64) -> (f64, f64) {
     let steps = 4000;
     let ds = length / steps as f64;
     let root_step = (unloaded / ds).round() as usize;
@@ -228,7 +257,7 @@ fn elastica_with_root(length: f64, unloaded: f64, b: f64, q: f64) -> (f64, f64) 
     let shoot = |m0: f64| {
         let rate = |s: f64, y: [f64; 4]| {
             [
-                y[1] / b,
+                (y[1] - hb).max(0.0) / b,
                 -q * (length - s.max(unloaded)) * y[0].cos(),
                 y[0].sin(),
                 y[0].cos(),
@@ -344,6 +373,50 @@ pub fn settled_tip(
     Ok((reach, tip_drop(&mesh, &w)))
 }
 
+/// The cantilever with bending hysteresis `hb` (N·m/m), loaded slowly from straight: gravity
+/// ramps up over `RAMP_FRAMES` frames in the settling air, so that no section overshoots (a
+/// dropped strip swings past its rest and friction would hold it there; what it holds then
+/// depends on the swing), then the strip settles. Compared with the loading branch of the
+/// elastica with friction (`strip_elastica_with_hysteresis`).
+pub fn hysteresis_cantilever(
+    settings: &SolverSettings,
+    segments: usize,
+    hb: f64,
+) -> Result<Outcome, Unstable> {
+    let material = Material {
+        bending_hysteresis: hb,
+        ..cantilever_material()
+    };
+    let (mesh, model) = strip_model(segments, CANTILEVER_LENGTH, &material);
+    let start = Instant::now();
+    let g = Vec3::new(0.0, -9.81, 0.0);
+    let mut w = world(settings, settling_air());
+    w.add_cloth("cantilever", model);
+    for f in 1..=RAMP_FRAMES {
+        w.gravity = g * (f as f64 / RAMP_FRAMES as f64);
+        w.step_frame(1.0 / FPS)?;
+    }
+    let frames = RAMP_FRAMES + settle(&mut w, 1e-4, 5, 500)?;
+    let q = material.density * 9.81;
+    Ok(outcome(
+        "hysteresis cantilever",
+        settings,
+        segments,
+        tip_drop(&mesh, &w),
+        strip_elastica_with_hysteresis(CANTILEVER_LENGTH, segments, material.bending, hb, q).1,
+        start,
+        frames,
+    ))
+}
+
+/// The `hysteresis` reference's bending hysteresis, N·m/m: a sixth of the weight's moment at the
+/// clamp, so that the outer 8 cm stay straight and the tip is held at 9.8 cm against the
+/// elastica's 12.4 cm (at 10 segments).
+const HYSTERESIS: f64 = 0.005;
+
+/// Frames over which `hysteresis_cantilever` ramps gravity up (2 s).
+const RAMP_FRAMES: usize = 50;
+
 /// How far the free end (the last column) has dropped, m.
 fn tip_drop(mesh: &TriMesh, w: &World) -> f64 {
     mean_drop(mesh, &w.cloths[0].state.positions, &mesh.groups["edge_u1"])
@@ -446,6 +519,42 @@ mod tests {
         assert!(
             big < 1.4715 * 0.2f64.powi(4) / 8.0 / 2e-3 && big < 0.2 && big > 0.05,
             "{big}"
+        );
+    }
+
+    /// The elastica with bending hysteresis in its small-deflection limit, where it integrates
+    /// in closed form: with u = L − s and a = √(2 HB / q) the length near the tip whose weight's
+    /// moment q u²/2 stays below the friction, θ(s) = (q/6B)(L³ − u³) − HB s / B up to s = L − a,
+    /// constant beyond, and the tip's drop is ∫θ ds. No friction gives the plain elastica; a
+    /// friction above the root's moment holds the strip straight.
+    #[test]
+    fn the_elastica_with_hysteresis_matches_its_limits() {
+        let (l, b, q): (f64, f64, f64) = (0.2, 1.0, 0.01);
+        let (hb, segments) = (5e-5, 1_000_000);
+        let a = (2.0 * hb / q).sqrt();
+        let held = l - a;
+        let theta = |s: f64| q / (6.0 * b) * (l.powi(3) - (l - s).powi(3)) - hb * s / b;
+        let integral = q / (6.0 * b) * (l.powi(3) * held - (l.powi(4) - a.powi(4)) / 4.0)
+            - hb * held * held / (2.0 * b);
+        let small = integral + a * theta(held);
+        let drop = strip_elastica_with_hysteresis(l, segments, b, hb, q).1;
+        assert!((drop - small).abs() < 1e-3 * small, "{drop} vs {small}");
+        assert!(
+            drop < 0.8 * q * l.powi(4) / (8.0 * b),
+            "friction holds it up"
+        );
+        let (b, q) = (2e-3, 1.4715);
+        assert_eq!(
+            strip_elastica_with_hysteresis(l, 20, b, 0.0, q),
+            strip_elastica(l, 20, b, q)
+        );
+        // The strip's clamp acts half an element inside it (see `strip_elastica`).
+        let half = 0.5 * l / 20.0;
+        let root_moment = q * ((l + half).powi(2) - half * half) / 2.0;
+        let straight = strip_elastica_with_hysteresis(l, 20, b, 1.001 * root_moment, q);
+        assert!(
+            straight.1.abs() < 1e-12 && (straight.0 - l).abs() < 1e-4,
+            "{straight:?}"
         );
     }
 }
