@@ -1,7 +1,8 @@
 //! `weft chart`: speed against accuracy. Every solver runs a reference scene at a ladder of
 //! substep (and iteration) counts; each run gives a wall time and an error against the analytic
-//! answer (cantilever, the cantilever with bending hysteresis, catenary) or a converged run (tablecloth: implicit Euler at 64 substeps,
-//! on one specimen or an ensemble of them, as its folds are chaotic).
+//! answer (cantilever, the cantilever with bending hysteresis, catenary) or a converged run
+//! (tablecloth: implicit Euler at 64 substeps, on one specimen or an ensemble of them, as its
+//! folds are chaotic).
 //! The points go to CSV and JSON, and to an SVG and a PNG of error against time, one curve per
 //! solver: the lower left is better, and the curve's lower-left edge is what each solver can do.
 

@@ -197,8 +197,10 @@ fn an_unstable_bake_stops_with_frame_cause_and_remedy() {
 /// stays out of the tabletop, hardly stretches, settles, and gives the same drape at both
 /// resolutions (within 5 points). Which folds form is chaotic (a 0.1 mm waviness picks others),
 /// so the drape compared is the mean of three specimens, each with its own waviness
-/// (`demo::tablecloth_specimen`). Measured: 18.6 % (16.6 / 17.4 / 21.7) at N = 20, 14.8 % (14.8 /
-/// 14.9 / 14.8) at N = 40; with edge springs (`membrane = "edge-springs"`) 38.6 % and 25.0 %.
+/// (`demo::tablecloth_specimen`). Measured: 19.0 % (17.2 / 17.9 / 21.8) at N = 20, 16.0 % (15.6 /
+/// 15.4 / 17.1) at N = 40 (eight specimens: 18.7 % and 15.8 %); with edge springs
+/// (`membrane = "edge-springs"`) 38.6 % and 25.0 %. N = 20's specimens fall into two fold modes
+/// (about 17.5 % and 21.8 %), so a mean of three moves by a point or two with which they pick.
 #[test]
 fn tablecloth_drapes_settles_and_agrees_across_resolutions() {
     let specimens = |n: usize| -> Vec<bench::BenchResult> {
