@@ -50,13 +50,7 @@ pub fn model(name: &str, segments: usize) -> anyhow::Result<ClothModel> {
     Ok(match name {
         "catenary" => catenary_model(segments, 1.2).1,
         "cantilever" => cantilever_model(segments).1,
-        "hysteresis" => {
-            let material = Material {
-                bending_hysteresis: HYSTERESIS,
-                ..cantilever_material()
-            };
-            strip_model(segments, CANTILEVER_LENGTH, &material).1
-        }
+        "hysteresis" => hysteresis_cantilever_model(segments, HYSTERESIS).1,
         "stretch" => stretch_model(segments).1,
         other => anyhow::bail!("no model for reference `{other}`"),
     })
@@ -383,11 +377,8 @@ pub fn hysteresis_cantilever(
     segments: usize,
     hb: f64,
 ) -> Result<Outcome, Unstable> {
-    let material = Material {
-        bending_hysteresis: hb,
-        ..cantilever_material()
-    };
-    let (mesh, model) = strip_model(segments, CANTILEVER_LENGTH, &material);
+    let (mesh, model) = hysteresis_cantilever_model(segments, hb);
+    let material = model.material.clone();
     let start = Instant::now();
     let g = Vec3::new(0.0, -9.81, 0.0);
     let mut w = world(settings, settling_air());
@@ -407,6 +398,15 @@ pub fn hysteresis_cantilever(
         start,
         frames,
     ))
+}
+
+/// The cantilever's strip with bending hysteresis `hb`, N·m/m.
+pub fn hysteresis_cantilever_model(segments: usize, hb: f64) -> (TriMesh, ClothModel) {
+    let material = Material {
+        bending_hysteresis: hb,
+        ..cantilever_material()
+    };
+    strip_model(segments, CANTILEVER_LENGTH, &material)
 }
 
 /// The `hysteresis` reference's bending hysteresis, N·m/m: a sixth of the weight's moment at the
