@@ -431,8 +431,19 @@ where
         )
         .map_err(e)?;
     let mut mesh = chart.configure_mesh();
+    // Few labels, without trailing zeros: a log axis otherwise prints "90.0100.0" at a decade.
+    let compact = |v: &f64| {
+        let decimals = (2.0 - v.abs().log10().floor()).clamp(0.0, 12.0) as usize;
+        let s = format!("{v:.decimals$}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
     if fonts {
-        mesh.x_desc("wall time, s").y_desc("error");
+        mesh.x_desc("wall time, s")
+            .y_desc("error")
+            .x_labels(8)
+            .y_labels(8)
+            .x_label_formatter(&compact)
+            .y_label_formatter(&compact);
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }

@@ -44,6 +44,7 @@ fn cloth(name: &str, preset: &str, pin: Vec<Pin>) -> ClothSpec {
         pin,
         attach: Vec::new(),
         self_collision: false,
+        edge_length: None,
     }
 }
 

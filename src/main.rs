@@ -273,6 +273,14 @@ struct BenchArgs {
     /// Comma-separated subdivisions.
     #[arg(long, value_delimiter = ',', default_value = "20,40,80")]
     subdivisions: Vec<usize>,
+    /// tablecloth: simulate on the mesh split until its edges are no longer than this, m (the
+    /// scene's `edge_length`; the drape is measured on the finer mesh).
+    #[arg(long)]
+    edge_length: Option<f64>,
+    /// tablecloth: run specimens 1..=K (each with its own sub-millimetre waviness) instead of
+    /// the flat cloth, one row each.
+    #[arg(long, default_value_t = 0)]
+    specimens: u64,
     /// One JSON object per line instead of a table.
     #[arg(long)]
     json: bool,
@@ -330,6 +338,11 @@ fn bake_command(a: BakeArgs) -> Result<()> {
         (None, None) => unreachable!("clap requires a scene or --demo"),
     };
     a.solver.apply(&mut loaded.scene)?;
+    for c in &loaded.cloths {
+        if let Some(w) = &c.coarse {
+            eprintln!("warning: {w}");
+        }
+    }
     if let Some(f) = a.frames {
         loaded.scene.frames = f;
     }
@@ -503,9 +516,18 @@ fn bench_command(a: BenchArgs) -> Result<()> {
             "speed"
         );
     }
-    for &n in &a.subdivisions {
+    let seeds: Vec<u64> = if a.specimens == 0 {
+        vec![0]
+    } else {
+        (1..=a.specimens).collect()
+    };
+    for (&n, seed) in a
+        .subdivisions
+        .iter()
+        .flat_map(|n| seeds.iter().map(move |s| (n, *s)))
+    {
         let mut err = None;
-        let r = bench::tablecloth(n, |s| {
+        let (r, _) = bench::tablecloth_specimen(n, seed, |s| {
             err = a.solver.apply(s).err();
             if a.self_collision {
                 s.cloths[0].self_collision = true;
@@ -513,6 +535,7 @@ fn bench_command(a: BenchArgs) -> Result<()> {
             if a.rigid_table {
                 bench::make_table_rigid(s);
             }
+            s.cloths[0].edge_length = a.edge_length;
         })?;
         if let Some(e) = err {
             return Err(e);

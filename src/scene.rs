@@ -171,6 +171,11 @@ pub struct ClothSpec {
     /// Keep the cloth from passing through itself (costs a spatial hash a substep).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub self_collision: bool,
+    /// Simulate on the mesh split at its edges' midpoints until its typical (median) edge is no
+    /// longer than this, m. A mesh much coarser than the fabric's bending length cannot form its
+    /// folds and drapes stiffer; the caches keep the file's vertices, which the split keeps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edge_length: Option<f64>,
 }
 
 fn default_preset() -> String {
@@ -481,8 +486,17 @@ pub struct LoadedCloth {
     pub attached: Vec<(usize, Vec<u32>)>,
     pub name: String,
     pub imported: ImportedMesh,
+    /// The model, of the imported mesh or of its refinement (`edge_length`), whose first
+    /// particles are the imported mesh's.
     pub model: ClothModel,
+    /// A warning when the mesh is too coarse for the fabric's folds (see `COARSE_EDGES`).
+    pub coarse: Option<String>,
 }
+
+/// Edges longer than this many bending lengths cannot resolve a fold's crest: measured on the
+/// tablecloth (cotton, bending length 1.5 cm), the drape falls from 19 % at 12 cm edges to 10.7 %
+/// at 3 cm and 5.9 % at 7.5 mm, changing by a point from 1.5 cm on.
+pub const COARSE_EDGES: f64 = 2.0;
 
 /// A scene with its meshes read and its models built.
 pub struct LoadedScene {
@@ -617,13 +631,44 @@ impl Scene {
                 pins.extend_from_slice(&particles);
                 attached.push((body, particles));
             }
-            let model = ClothModel::new(&imported.mesh, &material, &pins, spec.bending)
+            let refined = match spec.edge_length {
+                Some(l) if l.is_finite() && l > 0.0 => {
+                    let r = imported.mesh.refine(l);
+                    pins = r.extend(&pins);
+                    for (_, particles) in &mut attached {
+                        *particles = r.extend(particles);
+                    }
+                    Some(r)
+                }
+                Some(l) => bail!(
+                    "cloth `{}`: edge_length must be a positive length in metres, got {l}",
+                    spec.name
+                ),
+                None => None,
+            };
+            let mesh = refined.as_ref().map_or(&imported.mesh, |r| &r.mesh);
+            let model = ClothModel::new(mesh, &material, &pins, spec.bending)
                 .with_context(|| format!("cloth `{}`", spec.name))?;
+            let gravity = Vec3::from(self.gravity).norm();
+            let bending_length = material.bending_length(gravity);
+            let edge = mesh.median_edge();
+            let coarse = (bending_length > 0.0 && edge > COARSE_EDGES * bending_length * (1.0 + 1e-9)).then(|| {
+                format!(
+                    "cloth `{}`: its edges ({:.1} cm) are {:.0}× the bending length of `{}` ({:.1} cm), too coarse for its folds: it will drape stiffer than the fabric does, and stiffer the coarser the mesh. `edge_length = {:.3}` in its [[cloth]] simulates it finer (each halving of the edges costs about 4× the particles); the caches keep the file's vertices.",
+                    spec.name,
+                    edge * 100.0,
+                    edge / bending_length,
+                    spec.preset,
+                    bending_length * 100.0,
+                    (COARSE_EDGES * bending_length * 1000.0).floor() / 1000.0,
+                )
+            });
             cloths.push(LoadedCloth {
                 name: spec.name.clone(),
                 imported,
                 model,
                 attached,
+                coarse,
             });
         }
         let colliders = self

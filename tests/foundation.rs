@@ -136,6 +136,61 @@ fn the_bake_writes_pc2_and_obj_frames_in_file_order() {
         .ends_with(".tmp")));
 }
 
+/// `edge_length`: the cloth simulated on its mesh split at edge midpoints moves as the finer mesh
+/// does, keeps a pinned edge pinned along its length, and its caches keep the file's vertices.
+#[test]
+fn a_refined_cloth_moves_as_the_finer_mesh_and_caches_the_files_vertices() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |n: usize, refine: Option<f64>| {
+        let (_, mesh) = demo::tablecloth(n).unwrap();
+        let name = format!("sheet{n}");
+        let rest = bake::as_f32(&mesh.mesh.positions);
+        let obj = dir.path().join(format!("{name}.obj"));
+        weft_exporters::obj::write(&obj, &rest, &mesh.file_faces, "test").unwrap();
+        // Hung from its first row (file vertices 0..=n), swinging down under gravity.
+        let pins: Vec<String> = (0..=n).map(|i| i.to_string()).collect();
+        let mut scene = format!(
+            "frames = 10\n[output]\nformats = [\"pc2\"]\n[[cloth]]\nname = \"{name}\"\nmesh = \"{name}.obj\"\npin = [{}]\n",
+            pins.join(", ")
+        );
+        if let Some(l) = refine {
+            scene += &format!("edge_length = {l}\n");
+        }
+        let path = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&path, scene).unwrap();
+        Scene::load(&path).unwrap()
+    };
+    let coarse = write(8, Some(0.075));
+    let fine = write(32, None);
+    let c = &coarse.cloths[0];
+    // 0.3 m edges halved twice: the 32-subdivision grid's particles and its pinned row.
+    assert_eq!(c.model.particle_count(), 33 * 33);
+    assert_eq!(c.model.pinned.iter().filter(|&&p| p).count(), 33);
+    assert!(c.coarse.as_deref().unwrap().contains("edge_length"));
+    assert!(write(8, None).cloths[0].coarse.is_some());
+    let out = dir.path().join("out");
+    bake::bake(&coarse, &out, false).unwrap();
+    let cache = weft_exporters::pc2::read(&out.join("sheet8.pc2")).unwrap();
+    assert_eq!((cache.vertices, cache.frames.len()), (81, 11));
+    let mut world = bake::world(&fine);
+    for _ in 0..10 {
+        world.step_frame(1.0 / 25.0).unwrap();
+    }
+    let x = &world.cloths[0].state.positions;
+    let mut worst = 0.0f64;
+    for j in 0..=8 {
+        for i in 0..=8 {
+            let a = cache.frames[10][j * 9 + i];
+            let b = x[4 * j * 33 + 4 * i];
+            let d = Vec3::new(a[0] as f64 - b.x, a[1] as f64 - b.y, a[2] as f64 - b.z);
+            worst = worst.max(d.norm());
+        }
+    }
+    // The hem fell about 0.5 m; only the sums' order (and f32 in the cache) differs.
+    assert!(cache.frames[10][80][1] < 0.8, "{:?}", cache.frames[10][80]);
+    assert!(worst < 1e-5, "refined and fine meshes differ by {worst} m");
+}
+
 #[test]
 fn scene_errors_have_line_and_column() {
     let e = Scene::parse(
@@ -247,6 +302,46 @@ fn tablecloth_drapes_settles_and_agrees_across_resolutions() {
     assert!(
         (coarse - fine).abs() < 5.0,
         "drape {coarse} % at N = 20, {fine} % at N = 40"
+    );
+}
+
+/// Issue 3's resolution independence: the tablecloth from 20, 40 and 80 subdivisions, each
+/// simulated at `edge_length = 0.03` (twice the bending length of cotton, so every one is split
+/// to the 80-subdivision grid), drapes the same. On their own meshes they drape 19.0 / 16.0 /
+/// 10.7 % (the coarse meshes cannot form the folds). Three specimens each, at 4 substeps to keep
+/// it short: measured 9.70 / 9.78 / 9.85 % (single runs 9.5–10.2 %); at 16 substeps 11.7 / 10.6
+/// / 10.7 % (`weft bench tablecloth --edge-length 0.03 --specimens 3`). At 4 substeps the hanging
+/// corners still swing at frame 100, so settling is left to the test above.
+#[test]
+fn tablecloth_at_one_edge_length_drapes_the_same_from_any_mesh() {
+    let mut means = Vec::new();
+    for n in [20, 40, 80] {
+        let mut sum = 0.0;
+        for seed in 1..=3 {
+            let (r, _) = bench::tablecloth_specimen(n, seed, |s| {
+                s.solver.substeps = 4;
+                s.cloths[0].edge_length = Some(0.03);
+            })
+            .unwrap();
+            eprintln!("{}", serde_json::to_string(&r).unwrap());
+            assert_eq!(r.vertices, 81 * 81, "N = {n} is simulated on the 80 grid");
+            assert!(r.unstable.is_none(), "N = {n}: {:?}", r.unstable);
+            assert!(
+                r.max_penetration_m < 1e-3,
+                "N = {n}: {}",
+                r.max_penetration_m
+            );
+            assert!(r.final_strain < 0.01, "N = {n}: strain {}", r.final_strain);
+            sum += r.drape_coefficient;
+        }
+        means.push(sum / 3.0);
+    }
+    let (lo, hi) = means
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &m| (a.min(m), b.max(m)));
+    assert!(
+        hi - lo < 1.5,
+        "drape {means:?} % at N = 20, 40, 80 simulated at 3 cm edges"
     );
 }
 

@@ -337,6 +337,13 @@ impl Material {
         }
     }
 
+    /// Peirce's bending length c = (B / w)^(1/3) of the softer direction, m, with w = ρ g the
+    /// weight per area: the length scale of the fabric's folds (infinite without gravity).
+    pub fn bending_length(&self, gravity: f64) -> f64 {
+        let b = self.bending.min(self.bending_weft.unwrap_or(self.bending));
+        (b / (self.density * gravity)).cbrt()
+    }
+
     /// The stretch law with its parameter.
     pub fn tension(&self) -> Tension {
         match self.stretch_law {

@@ -178,6 +178,112 @@ impl TriMesh {
     }
 }
 
+/// A mesh refined for simulation: each level splits every triangle into four at its edges'
+/// midpoints. The original vertices keep their indices and come first, so anything indexed by
+/// them (pins, a file's vertex order, caches) still holds; `parents` gives, for each vertex
+/// after them, the ends of the edge it was made at.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refinement {
+    pub mesh: TriMesh,
+    pub original_vertices: usize,
+    pub parents: Vec<[u32; 2]>,
+    pub levels: u32,
+}
+
+impl Refinement {
+    /// A vertex set of the original mesh on the refined one: a new vertex joins when both ends of
+    /// its edge belong (so a pinned edge stays pinned along its length, a lone pin stays a point).
+    pub fn extend(&self, set: &[u32]) -> Vec<u32> {
+        let n = self.mesh.positions.len();
+        let mut member = vec![false; n];
+        for &v in set {
+            member[v as usize] = true;
+        }
+        let mut out = set.to_vec();
+        for (k, [a, b]) in self.parents.iter().enumerate() {
+            let v = self.original_vertices + k;
+            if member[*a as usize] && member[*b as usize] {
+                member[v] = true;
+                out.push(v as u32);
+            }
+        }
+        out
+    }
+}
+
+impl TriMesh {
+    /// The median edge length, m: the mesh's typical element size (a grid's sides, not its
+    /// diagonals).
+    pub fn median_edge(&self) -> f64 {
+        let mut lengths: Vec<f64> = self
+            .edges()
+            .unwrap_or_default()
+            .iter()
+            .map(|e| (self.positions[e.v[0] as usize] - self.positions[e.v[1] as usize]).norm())
+            .collect();
+        if lengths.is_empty() {
+            return 0.0;
+        }
+        let mid = lengths.len() / 2;
+        *lengths.select_nth_unstable_by(mid, f64::total_cmp).1
+    }
+
+    /// Splits every triangle into four at its edges' midpoints, as often as it takes for the
+    /// median edge to be no longer than `edge_length` (each level halves every edge). The new
+    /// vertices lie on the chords, so the rest shape is the original's, its dihedral angles kept
+    /// at the original edges.
+    pub fn refine(&self, edge_length: f64) -> Refinement {
+        let mut levels = 0;
+        let mut median = self.median_edge();
+        // A hair of slack, so that 2.4 m / 20 halved twice counts as 3 cm.
+        while median > edge_length * (1.0 + 1e-9) && levels < 12 {
+            median *= 0.5;
+            levels += 1;
+        }
+        let mut mesh = self.clone();
+        let mut parents = Vec::new();
+        for _ in 0..levels {
+            let mut midpoint: HashMap<(u32, u32), u32> = HashMap::new();
+            let mut triangles = Vec::with_capacity(4 * mesh.triangles.len());
+            for t in &mesh.triangles {
+                let mut mid = |a: u32, b: u32| -> u32 {
+                    *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                        let v = mesh.positions.len() as u32;
+                        let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+                        mesh.positions.push((pa + pb) * 0.5);
+                        if let Some(uv) = &mut mesh.uvs {
+                            let (ua, ub) = (uv[a as usize], uv[b as usize]);
+                            uv.push([0.5 * (ua[0] + ub[0]), 0.5 * (ua[1] + ub[1])]);
+                        }
+                        parents.push([a, b]);
+                        v
+                    })
+                };
+                let [a, b, c] = *t;
+                let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
+                // Same winding as the parent: three corners and the middle one.
+                triangles.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+            }
+            mesh.triangles = triangles;
+        }
+        let mut refinement = Refinement {
+            mesh,
+            original_vertices: self.positions.len(),
+            parents,
+            levels,
+        };
+        let groups = std::mem::take(&mut refinement.mesh.groups);
+        refinement.mesh.groups = groups
+            .into_iter()
+            .map(|(name, set)| {
+                let extended = refinement.extend(&set);
+                (name, extended)
+            })
+            .collect();
+        refinement
+    }
+}
+
 /// A square grid in the XZ plane at height `y`, `n` subdivisions a side, centred on the Y axis:
 /// `(n+1)²` vertices in row-major order (x fastest), each quad split along the same diagonal.
 /// UVs run 0..1 along x and z, so warp is +X and weft is +Z.
@@ -285,5 +391,48 @@ mod tests {
             m.check(),
             Err(MeshIssue::NonFinite { vertex: 1, .. })
         ));
+    }
+
+    #[test]
+    fn refining_a_grid_gives_the_finer_grid() {
+        let coarse = grid(2.0, 4, 1.0);
+        let r = coarse.refine(0.125);
+        // Sides 0.5 m (the median edge) need two halvings to reach 0.125 m.
+        assert_eq!(r.levels, 2);
+        let fine = grid(2.0, 16, 1.0);
+        assert_eq!(r.mesh.positions.len(), fine.positions.len());
+        assert_eq!(r.mesh.triangles.len(), fine.triangles.len());
+        assert!((r.mesh.area() - coarse.area()).abs() < 1e-12);
+        assert_eq!(&r.mesh.positions[..25], &coarse.positions[..]);
+        r.mesh.check().unwrap();
+        // Every refined triangle is one of the fine grid's, with its winding.
+        let key = |m: &TriMesh, t: &[u32; 3]| {
+            let p = t.map(|i| m.positions[i as usize]);
+            let q = |v: Vec3| ((v.x * 8.0).round() as i64, (v.z * 8.0).round() as i64);
+            let mut k = [q(p[0]), q(p[1]), q(p[2])];
+            // Rotate so the smallest corner is first: same cycle, same winding.
+            let first = (0..3).min_by_key(|&i| k[i]).unwrap();
+            k.rotate_left(first);
+            k
+        };
+        let mut a: Vec<_> = r.mesh.triangles.iter().map(|t| key(&r.mesh, t)).collect();
+        let mut b: Vec<_> = fine.triangles.iter().map(|t| key(&fine, t)).collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
+        // UVs are interpolated; an edge group runs along its edge, corners stay four points.
+        let uv = r.mesh.uvs.as_ref().unwrap();
+        for (p, t) in r.mesh.positions.iter().zip(uv) {
+            assert!((t[0] - (p.x + 1.0) / 2.0).abs() < 1e-12);
+            assert!((t[1] - (p.z + 1.0) / 2.0).abs() < 1e-12);
+        }
+        assert_eq!(r.mesh.groups["edge_u0"].len(), 17);
+        assert!(r.mesh.groups["edge_u0"]
+            .iter()
+            .all(|&v| (r.mesh.positions[v as usize].x + 1.0).abs() < 1e-12));
+        assert_eq!(r.mesh.groups["corners"].len(), 4);
+        // Already fine enough: nothing changes.
+        let same = coarse.refine(0.5);
+        assert_eq!((same.levels, &same.mesh), (0, &coarse));
     }
 }
