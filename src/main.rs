@@ -248,6 +248,10 @@ struct BakeArgs {
     /// Units per metre in the files written, e.g. 100 for centimetres (overrides the scene).
     #[arg(long)]
     scale: Option<f64>,
+    /// Simulate every cloth on its mesh split until its edges are no longer than this, m
+    /// (overrides the scene's `edge_length`; the caches keep the file's vertices).
+    #[arg(long)]
+    edge_length: Option<f64>,
     #[command(flatten)]
     solver: SolverArgs,
 }
@@ -321,19 +325,24 @@ fn run() -> Result<()> {
 }
 
 fn bake_command(a: BakeArgs) -> Result<()> {
+    // What must be set before the models are built.
+    let edit = |s: &mut Scene| {
+        if let Some(l) = a.edge_length {
+            for c in &mut s.cloths {
+                c.edge_length = Some(l);
+            }
+        }
+    };
     let mut loaded: LoadedScene = match (&a.scene, &a.demo) {
-        (Some(path), _) => Scene::load_with_presets(path, &a.presets)?,
+        (Some(path), _) => Scene::load_edited(path, &a.presets, |s| edit(s))?,
         (None, Some(name)) => {
             if let Some(dir) = &a.write_scene {
                 return write_scene(name, a.subdivisions, dir);
             }
-            if a.presets.is_empty() {
-                demo::load(name, a.subdivisions)?
-            } else {
-                let (mut scene, mesh) = demo::tablecloth(a.subdivisions)?;
-                scene.presets = a.presets.clone();
-                scene.build(vec![mesh])?
-            }
+            let (mut scene, mesh) = demo::scene_and_mesh(name, a.subdivisions)?;
+            scene.presets = a.presets.clone();
+            edit(&mut scene);
+            scene.build(vec![mesh])?
         }
         (None, None) => unreachable!("clap requires a scene or --demo"),
     };

@@ -171,8 +171,8 @@ pub struct ClothSpec {
     /// Keep the cloth from passing through itself (costs a spatial hash a substep).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub self_collision: bool,
-    /// Simulate on the mesh split at its edges' midpoints until its typical (median) edge is no
-    /// longer than this, m. A mesh much coarser than the fabric's bending length cannot form its
+    /// Simulate on the mesh split at its edges (`TriMesh::refine`) until its typical (median)
+    /// edge is no longer than this, m. A mesh much coarser than the fabric's bending length cannot form its
     /// folds and drapes stiffer; the caches keep the file's vertices, which the split keeps.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub edge_length: Option<f64>,
@@ -563,6 +563,16 @@ impl Scene {
 
     /// `load`, with more preset folders (from the command line) after the scene's own.
     pub fn load_with_presets(path: &Path, extra_presets: &[PathBuf]) -> Result<LoadedScene> {
+        Scene::load_edited(path, extra_presets, |_| {})
+    }
+
+    /// `load_with_presets`, with `edit` applied to the scene before its models are built (for
+    /// overrides such as `edge_length` that change the model).
+    pub fn load_edited(
+        path: &Path,
+        extra_presets: &[PathBuf],
+        edit: impl FnOnce(&mut Scene),
+    ) -> Result<LoadedScene> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read scene file {}", path.display()))?;
         let mut scene = Scene::parse(path, &text)?;
@@ -580,6 +590,7 @@ impl Scene {
             }
         }
         scene.presets.extend_from_slice(extra_presets);
+        edit(&mut scene);
         scene.build(meshes)
     }
 
@@ -652,15 +663,17 @@ impl Scene {
             let gravity = Vec3::from(self.gravity).norm();
             let bending_length = material.bending_length(gravity);
             let edge = mesh.median_edge();
+            let suggested = (COARSE_EDGES * bending_length * 1000.0).floor() / 1000.0;
             let coarse = (bending_length > 0.0 && edge > COARSE_EDGES * bending_length * (1.0 + 1e-9)).then(|| {
                 format!(
-                    "cloth `{}`: its edges ({:.1} cm) are {:.0}× the bending length of `{}` ({:.1} cm), too coarse for its folds: it will drape stiffer than the fabric does, and stiffer the coarser the mesh. `edge_length = {:.3}` in its [[cloth]] simulates it finer (each halving of the edges costs about 4× the particles); the caches keep the file's vertices.",
+                    "cloth `{}`: its edges ({:.1} cm) are {:.0}× the bending length of `{}` ({:.1} cm), too coarse for its folds: it will drape stiffer than the fabric does, and stiffer the coarser the mesh. `edge_length = {:.3}` in its [[cloth]] (or `weft bake --edge-length {:.3}`) simulates it finer (each halving of the edges costs about 4× the particles); the caches keep the file's vertices.",
                     spec.name,
                     edge * 100.0,
                     edge / bending_length,
                     spec.preset,
                     bending_length * 100.0,
-                    (COARSE_EDGES * bending_length * 1000.0).floor() / 1000.0,
+                    suggested,
+                    suggested,
                 )
             });
             cloths.push(LoadedCloth {

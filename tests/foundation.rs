@@ -309,9 +309,9 @@ fn tablecloth_drapes_settles_and_agrees_across_resolutions() {
 /// simulated at `edge_length = 0.03` (twice the bending length of cotton, so every one is split
 /// to the 80-subdivision grid), drapes the same. On their own meshes they drape 19.0 / 16.0 /
 /// 10.7 % (the coarse meshes cannot form the folds). Three specimens each, at 4 substeps to keep
-/// it short: measured 9.70 / 9.78 / 9.85 % (single runs 9.5–10.2 %); at 16 substeps 11.7 / 10.6
-/// / 10.7 % (`weft bench tablecloth --edge-length 0.03 --specimens 3`). At 4 substeps the hanging
-/// corners still swing at frame 100, so settling is left to the test above.
+/// it short: measured 10.33 / 9.71 / 9.85 % (single runs 9.5–11.1 %); at 16 substeps 10.50 /
+/// 10.86 / 10.74 % (`weft bench tablecloth --edge-length 0.03 --specimens 3`). At 4 substeps the
+/// hanging corners still swing at frame 100, so settling is left to the test above.
 #[test]
 fn tablecloth_at_one_edge_length_drapes_the_same_from_any_mesh() {
     let mut means = Vec::new();

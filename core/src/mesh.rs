@@ -228,10 +228,87 @@ impl TriMesh {
         *lengths.select_nth_unstable_by(mid, f64::total_cmp).1
     }
 
+    /// For every edge, how far its split point lies off the midpoint, along the surface's normal
+    /// there: the normal part of Dyn, Levin and Gregory's butterfly point, ½(a + b) + ⅛(c + d) − 1⁄16(e + f + g + h) (c, d opposite
+    /// the edge, e…h opposite the four edges beside it), and on the boundary the four-point
+    /// scheme 9⁄16(a + b) − 1⁄16(a′ + b′). Only the normal part is kept, so a flat mesh (of any
+    /// triangulation) splits exactly at its midpoints and a curved one is rounded. A missing
+    /// neighbour (at the boundary, or past a boundary corner of 60° or more) is the
+    /// point a regular mesh would have there: across edge (x, y) from z, x + y − z.
+    pub fn butterfly(&self) -> HashMap<(u32, u32), Vec3> {
+        let edges = self.edges().unwrap_or_default();
+        let key = |a: u32, b: u32| (a.min(b), a.max(b));
+        let index: HashMap<(u32, u32), usize> = edges
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (key(e.v[0], e.v[1]), i))
+            .collect();
+        let mut boundary: HashMap<u32, Vec<u32>> = HashMap::new();
+        for e in edges.iter().filter(|e| e.face_count == 1) {
+            boundary.entry(e.v[0]).or_default().push(e.v[1]);
+            boundary.entry(e.v[1]).or_default().push(e.v[0]);
+        }
+        let p = |i: u32| self.positions[i as usize];
+        // The vertex across edge (x, y) from z, as weights.
+        let across = |x: u32, y: u32, z: u32| -> Vec<(u32, f64)> {
+            let e = &edges[index[&key(x, y)]];
+            match (0..e.face_count as usize)
+                .map(|k| e.faces[k].1)
+                .find(|&o| o != z)
+            {
+                Some(o) => vec![(o, 1.0)],
+                None => vec![(x, 1.0), (y, 1.0), (z, -1.0)],
+            }
+        };
+        // The boundary vertex before a, seen from b: its other boundary neighbour if the
+        // boundary turns by under 60° there, else the reflection 2a − b.
+        let before = |a: u32, b: u32| -> Vec<(u32, f64)> {
+            if let Some(n) = boundary.get(&a) {
+                if n.len() == 2 {
+                    let other = if n[0] == b { n[1] } else { n[0] };
+                    let (out, back) = ((p(b) - p(a)).normalize(), (p(a) - p(other)).normalize());
+                    if out.dot(&back) > 0.5 {
+                        return vec![(other, 1.0)];
+                    }
+                }
+            }
+            vec![(a, 2.0), (b, -1.0)]
+        };
+        let mut out = HashMap::with_capacity(edges.len());
+        for e in &edges {
+            let [a, b] = e.v;
+            let mut w: Vec<(u32, f64)> = Vec::with_capacity(12);
+            let mut add = |list: Vec<(u32, f64)>, scale: f64| {
+                w.extend(list.into_iter().map(|(i, x)| (i, x * scale)));
+            };
+            if e.face_count == 2 {
+                let (c, d) = (e.faces[0].1, e.faces[1].1);
+                add(vec![(a, 0.5), (b, 0.5), (c, 0.125), (d, 0.125)], 1.0);
+                for (x, y, z) in [(a, c, b), (b, c, a), (a, d, b), (b, d, a)] {
+                    add(across(x, y, z), -1.0 / 16.0);
+                }
+            } else {
+                add(vec![(a, 9.0 / 16.0), (b, 9.0 / 16.0)], 1.0);
+                add(before(a, b), -1.0 / 16.0);
+                add(before(b, a), -1.0 / 16.0);
+            }
+            let point = w.iter().fold(Vec3::zeros(), |s, &(i, x)| s + p(i) * x);
+            let offset = point - (p(a) + p(b)) * 0.5;
+            let normal = (0..e.face_count as usize).fold(Vec3::zeros(), |n, k| {
+                let [i, j, l] = self.triangles[e.faces[k].0 as usize].map(p);
+                n + (j - i).cross(&(l - i)).normalize()
+            });
+            let normal = normal.try_normalize(1e-12).unwrap_or_else(Vec3::zeros);
+            out.insert(key(a, b), normal * normal.dot(&offset));
+        }
+        out
+    }
+
     /// Splits every triangle into four at its edges' midpoints, as often as it takes for the
     /// median edge to be no longer than `edge_length` (each level halves every edge). The new
-    /// vertices lie on the chords, so the rest shape is the original's, its dihedral angles kept
-    /// at the original edges.
+    /// vertices are moved off the midpoints along the normal by the butterfly scheme
+    /// (`butterfly`), which keeps the original vertices and rounds a curved mesh's facets
+    /// instead of leaving its folds at the coarse edges; a flat mesh splits at the midpoints.
     pub fn refine(&self, edge_length: f64) -> Refinement {
         let mut levels = 0;
         let mut median = self.median_edge();
@@ -243,14 +320,16 @@ impl TriMesh {
         let mut mesh = self.clone();
         let mut parents = Vec::new();
         for _ in 0..levels {
+            let offsets = mesh.butterfly();
             let mut midpoint: HashMap<(u32, u32), u32> = HashMap::new();
             let mut triangles = Vec::with_capacity(4 * mesh.triangles.len());
             for t in &mesh.triangles {
                 let mut mid = |a: u32, b: u32| -> u32 {
-                    *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                    let key = (a.min(b), a.max(b));
+                    *midpoint.entry(key).or_insert_with(|| {
                         let v = mesh.positions.len() as u32;
                         let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-                        mesh.positions.push((pa + pb) * 0.5);
+                        mesh.positions.push((pa + pb) * 0.5 + offsets[&key]);
                         if let Some(uv) = &mut mesh.uvs {
                             let (ua, ub) = (uv[a as usize], uv[b as usize]);
                             uv.push([0.5 * (ua[0] + ub[0]), 0.5 * (ua[1] + ub[1])]);
@@ -434,5 +513,58 @@ mod tests {
         // Already fine enough: nothing changes.
         let same = coarse.refine(0.5);
         assert_eq!((same.levels, &same.mesh), (0, &coarse));
+    }
+
+    #[test]
+    fn refining_a_curved_sheet_rounds_it() {
+        // A half cylinder, radius 0.5 m, six facets around and two along.
+        let coarse = sheet(6, 2, |u, v| {
+            let a = std::f64::consts::PI * u;
+            Vec3::new(0.5 * a.cos(), 0.5 * a.sin(), v)
+        });
+        let r = coarse.refine(0.13);
+        assert_eq!(r.levels, 2);
+        let radial = |p: &Vec3| ((p.x * p.x + p.y * p.y).sqrt() - 0.5).abs();
+        // Splitting on the chords would leave the new vertices 1.7 cm inside (0.5 (1 − cos 15°)).
+        let chord = 0.5 * (1.0 - 15f64.to_radians().cos());
+        let worst = |keep: &dyn Fn(&Vec3) -> bool| {
+            r.mesh
+                .positions
+                .iter()
+                .filter(|p| keep(p))
+                .map(radial)
+                .fold(0.0, f64::max)
+        };
+        // Away from the open sides: 0.86 mm; on the facets next to them, where the missing
+        // neighbours are extrapolated flat, about half the chords' error.
+        let (inner, all) = (worst(&|p| p.x.abs() < 0.3), worst(&|_| true));
+        assert!(
+            inner < 0.1 * chord,
+            "{inner} m off the cylinder, chords {chord} m"
+        );
+        assert!(
+            all < 0.6 * chord,
+            "{all} m off the cylinder, chords {chord} m"
+        );
+        // The straight direction stays straight, and the original vertices stay put.
+        assert!(r
+            .mesh
+            .positions
+            .iter()
+            .all(|p| (-1e-12..=1.0 + 1e-12).contains(&p.z)));
+        assert_eq!(&r.mesh.positions[..21], &coarse.positions[..]);
+        r.mesh.check().unwrap();
+        // A flat mesh, however irregular, splits at its midpoints.
+        let mut flat = grid(1.0, 3, 0.2);
+        for (i, p) in flat.positions.iter_mut().enumerate() {
+            p.x += 0.05 * (i as f64 * 1.7).sin();
+            p.z += 0.05 * (i as f64 * 2.3).cos();
+        }
+        let r = flat.refine(0.1);
+        for (k, [a, b]) in r.parents.iter().enumerate() {
+            let p = &r.mesh.positions;
+            let mid = (p[*a as usize] + p[*b as usize]) * 0.5;
+            assert!((p[r.original_vertices + k] - mid).norm() < 1e-12);
+        }
     }
 }
