@@ -337,7 +337,7 @@ fn bake_command(a: BakeArgs) -> Result<()> {
         (Some(path), _) => Scene::load_edited(path, &a.presets, |s| edit(s))?,
         (None, Some(name)) => {
             if let Some(dir) = &a.write_scene {
-                return write_scene(name, a.subdivisions, dir);
+                return write_scene(name, a.subdivisions, dir, edit);
             }
             let (mut scene, mesh) = demo::scene_and_mesh(name, a.subdivisions)?;
             scene.presets = a.presets.clone();
@@ -391,8 +391,14 @@ fn bake_command(a: BakeArgs) -> Result<()> {
     Ok(())
 }
 
-fn write_scene(name: &str, subdivisions: usize, dir: &PathBuf) -> Result<()> {
+fn write_scene(
+    name: &str,
+    subdivisions: usize,
+    dir: &PathBuf,
+    edit: impl FnOnce(&mut Scene),
+) -> Result<()> {
     let (mut scene, mesh) = demo::scene_and_mesh(name, subdivisions)?;
+    edit(&mut scene);
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let rest = bake::as_f32(&mesh.mesh.positions);
     weft_exporters::obj::write(
