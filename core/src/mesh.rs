@@ -329,7 +329,8 @@ impl TriMesh {
                     *midpoint.entry(key).or_insert_with(|| {
                         let v = mesh.positions.len() as u32;
                         let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-                        mesh.positions.push((pa + pb) * 0.5 + offsets[&key]);
+                        mesh.positions
+                            .push((pa + pb) * 0.5 + offsets.get(&key).copied().unwrap_or_default());
                         if let Some(uv) = &mut mesh.uvs {
                             let (ua, ub) = (uv[a as usize], uv[b as usize]);
                             uv.push([0.5 * (ua[0] + ub[0]), 0.5 * (ua[1] + ub[1])]);
