@@ -334,7 +334,7 @@ fn bake_command(a: BakeArgs) -> Result<()> {
         }
     };
     let mut loaded: LoadedScene = match (&a.scene, &a.demo) {
-        (Some(path), _) => Scene::load_edited(path, &a.presets, |s| edit(s))?,
+        (Some(path), _) => Scene::load_edited(path, &a.presets, edit)?,
         (None, Some(name)) => {
             if let Some(dir) = &a.write_scene {
                 return write_scene(name, a.subdivisions, dir, edit);

@@ -235,7 +235,7 @@ impl TriMesh {
     /// triangulation) splits exactly at its midpoints and a curved one is rounded. A missing
     /// neighbour (at the boundary, or past a boundary corner of 60° or more) is the
     /// point a regular mesh would have there: across edge (x, y) from z, x + y − z.
-    pub fn butterfly(&self) -> HashMap<(u32, u32), Vec3> {
+    fn butterfly(&self) -> HashMap<(u32, u32), Vec3> {
         let edges = self.edges().unwrap_or_default();
         let key = |a: u32, b: u32| (a.min(b), a.max(b));
         let index: HashMap<(u32, u32), usize> = edges
@@ -249,50 +249,50 @@ impl TriMesh {
             boundary.entry(e.v[1]).or_default().push(e.v[0]);
         }
         let p = |i: u32| self.positions[i as usize];
-        // The vertex across edge (x, y) from z, as weights.
-        let across = |x: u32, y: u32, z: u32| -> Vec<(u32, f64)> {
+        // Adds w × (the vertex across edge (x, y) from z) to the sum.
+        let across = |sum: &mut Vec3, x: u32, y: u32, z: u32, w: f64| {
             let e = &edges[index[&key(x, y)]];
             match (0..e.face_count as usize)
                 .map(|k| e.faces[k].1)
                 .find(|&o| o != z)
             {
-                Some(o) => vec![(o, 1.0)],
-                None => vec![(x, 1.0), (y, 1.0), (z, -1.0)],
-            }
-        };
-        // The boundary vertex before a, seen from b: its other boundary neighbour if the
-        // boundary turns by under 60° there, else the reflection 2a − b.
-        let before = |a: u32, b: u32| -> Vec<(u32, f64)> {
-            if let Some(n) = boundary.get(&a) {
-                if n.len() == 2 {
-                    let other = if n[0] == b { n[1] } else { n[0] };
-                    let (out, back) = ((p(b) - p(a)).normalize(), (p(a) - p(other)).normalize());
-                    if out.dot(&back) > 0.5 {
-                        return vec![(other, 1.0)];
-                    }
+                Some(o) => *sum += p(o) * w,
+                None => {
+                    *sum += p(x) * w;
+                    *sum += p(y) * w;
+                    *sum += p(z) * -w;
                 }
             }
-            vec![(a, 2.0), (b, -1.0)]
+        };
+        // Adds w × (the boundary vertex before a, seen from b) to the sum: its other boundary
+        // neighbour if the boundary turns by under 60° there, else the reflection 2a − b.
+        let before = |sum: &mut Vec3, a: u32, b: u32, w: f64| {
+            if let Some(n) = boundary.get(&a).filter(|n| n.len() == 2) {
+                let other = if n[0] == b { n[1] } else { n[0] };
+                let (out, back) = ((p(b) - p(a)).normalize(), (p(a) - p(other)).normalize());
+                if out.dot(&back) > 0.5 {
+                    *sum += p(other) * w;
+                    return;
+                }
+            }
+            *sum += p(a) * (2.0 * w);
+            *sum += p(b) * -w;
         };
         let mut out = HashMap::with_capacity(edges.len());
         for e in &edges {
             let [a, b] = e.v;
-            let mut w: Vec<(u32, f64)> = Vec::with_capacity(12);
-            let mut add = |list: Vec<(u32, f64)>, scale: f64| {
-                w.extend(list.into_iter().map(|(i, x)| (i, x * scale)));
-            };
+            let mut point = Vec3::zeros();
             if e.face_count == 2 {
                 let (c, d) = (e.faces[0].1, e.faces[1].1);
-                add(vec![(a, 0.5), (b, 0.5), (c, 0.125), (d, 0.125)], 1.0);
+                point += p(a) * 0.5 + p(b) * 0.5 + p(c) * 0.125 + p(d) * 0.125;
                 for (x, y, z) in [(a, c, b), (b, c, a), (a, d, b), (b, d, a)] {
-                    add(across(x, y, z), -1.0 / 16.0);
+                    across(&mut point, x, y, z, -1.0 / 16.0);
                 }
             } else {
-                add(vec![(a, 9.0 / 16.0), (b, 9.0 / 16.0)], 1.0);
-                add(before(a, b), -1.0 / 16.0);
-                add(before(b, a), -1.0 / 16.0);
+                point += p(a) * (9.0 / 16.0) + p(b) * (9.0 / 16.0);
+                before(&mut point, a, b, -1.0 / 16.0);
+                before(&mut point, b, a, -1.0 / 16.0);
             }
-            let point = w.iter().fold(Vec3::zeros(), |s, &(i, x)| s + p(i) * x);
             let offset = point - (p(a) + p(b)) * 0.5;
             let normal = (0..e.face_count as usize).fold(Vec3::zeros(), |n, k| {
                 let [i, j, l] = self.triangles[e.faces[k].0 as usize].map(p);
