@@ -65,6 +65,9 @@ pub fn ladder(method: Method, stable_substeps: usize, settling: bool) -> Vec<Sol
     };
     match method {
         Method::Implicit => [2, 4, 8, 16, 32].map(|s| with(s, 10)).to_vec(),
+        Method::QuasiNewton => [(1, 10), (2, 10), (2, 20), (4, 20), (8, 20)]
+            .map(|(s, i)| with(s, i))
+            .to_vec(),
         // XPBD reaches a stiff strip's static shape only with small steps (one sweep per
         // substep is accurate once h² W″ Σ w|∇C|² ≪ 1), so its ladder climbs in substeps.
         Method::Xpbd if settling => [(16, 10), (64, 4), (256, 1), (1024, 1), (2048, 1)]

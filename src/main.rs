@@ -115,7 +115,7 @@ struct StabilityArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "explicit,implicit,xpbd,vbd,rapier"
+        default_value = "explicit,implicit,quasi-newton,xpbd,vbd,rapier"
     )]
     solvers: Vec<String>,
     /// Output folder.
@@ -136,7 +136,7 @@ struct ChartArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "explicit,implicit,xpbd,vbd,rapier"
+        default_value = "explicit,implicit,quasi-newton,xpbd,vbd,rapier"
     )]
     solvers: Vec<String>,
     /// Tablecloth: run this many specimens, each with its own sub-millimetre waviness, at every
@@ -151,13 +151,13 @@ struct ChartArgs {
 
 #[derive(Args)]
 struct SolverArgs {
-    /// Solver method: explicit, implicit, xpbd, vbd, or rapier (the peer).
+    /// Solver method: explicit, implicit, quasi-newton (experimental), xpbd, vbd, or rapier (the peer).
     #[arg(long)]
     solver: Option<String>,
     /// Substeps per frame.
     #[arg(long)]
     substeps: Option<usize>,
-    /// Sweeps per substep (xpbd, vbd).
+    /// Sweeps per substep (xpbd, vbd); iterations at most per substep (quasi-newton).
     #[arg(long)]
     iterations: Option<usize>,
     /// Newton iterations per substep at most (implicit).

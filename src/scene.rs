@@ -596,6 +596,12 @@ impl Scene {
 
     /// Builds models from already-imported meshes, one per `[[cloth]]`, in order.
     pub fn build(self, meshes: Vec<ImportedMesh>) -> Result<LoadedScene> {
+        if self.solver.method == weft_core::Method::QuasiNewton && !self.bodies.is_empty() {
+            bail!(
+                "[solver] method = \"quasi-newton\" does not yet hand its contact impulses to rigid bodies, and this scene has [[body]] `{}`: use method = \"implicit\" for it",
+                self.bodies[0].name
+            );
+        }
         let mut cloths = Vec::new();
         let library = self.preset_library()?;
         for (spec, imported) in self.cloths.iter().zip(meshes) {

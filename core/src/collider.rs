@@ -451,6 +451,32 @@ impl Collider {
         (entry.1.dot(&exit) < -0.5).then_some(entry)
     }
 
+    /// For solvers that hold contact as a constraint: where a particle that moved `from → to`
+    /// meets the surface, as the signed distance of `to` from the surface it met and that
+    /// surface's outward normal; `None` when it ends farther than `gap` and crossed nothing. A
+    /// path that ends inside takes the face it entered (a particle landing on a rim takes the
+    /// top face, not the side nearest its end); one that ends outside takes the distance
+    /// field's normal, which is continuous outside a convex shape; one that went through a thin
+    /// part takes the face it entered.
+    pub fn path_contact(&self, from: &Vec3, to: &Vec3, gap: f64) -> Option<(f64, Vec3)> {
+        if !self.may_cross(from, to, gap) {
+            return None;
+        }
+        let (d, n) = self.signed_distance(to);
+        if d < 0.0 {
+            return match self.first_hit(from, to) {
+                Some((entry, normal)) if self.was_outside(from) => {
+                    Some(((to - entry).dot(&normal), normal))
+                }
+                _ => Some(self.moving_distance(to)),
+            };
+        }
+        if let Some((entry, normal)) = self.crossed(from, to, d) {
+            return Some(((to - entry).dot(&normal), normal));
+        }
+        (d < gap).then_some((d, n))
+    }
+
     /// Whether the path `from → to` can come within `margin` of the shape (bounding boxes).
     fn may_cross(&self, from: &Vec3, to: &Vec3, margin: f64) -> bool {
         let m = margin as f32;

@@ -2,6 +2,7 @@
 //! that implicit solvers get a symmetric positive-definite system.
 
 use nalgebra::Matrix3;
+use rayon::prelude::*;
 
 use crate::hinge;
 use crate::model::{Condition, Hinges, Plates, Springs, TriangleElements, NO_HINGE};
@@ -110,6 +111,20 @@ pub fn plate_moments(hs: &Hinges, angles: &[f64], out: &mut Vec<(f64, f64)>) {
     }
 }
 
+/// Every hinge's ∂θ/∂x and θ − θ₀ at `x`, each hinge in parallel into its own slot.
+pub fn hinge_geometry(hs: &Hinges, x: &[Vec3], grads: &mut [[Vec3; 4]], angles: &mut [f64]) {
+    grads
+        .par_iter_mut()
+        .zip(angles.par_iter_mut())
+        .enumerate()
+        .with_min_len(crate::sparse::MIN_PAR_LEN)
+        .for_each(|(i, (grad, delta))| {
+            let (theta, g) = hinge::angle_and_gradient(&hs.v[i].map(|j| x[j as usize]));
+            *grad = g;
+            *delta = hinge_excess(theta, hs.rest_angle[i]);
+        });
+}
+
 /// Every hinge's θ − θ₀ at `x`, into `out` (needed with plates; empty otherwise).
 pub fn hinge_angles(hs: &Hinges, x: &[Vec3], out: &mut Vec<f64>) {
     out.clear();
@@ -189,19 +204,23 @@ fn plate_law(p: &Plates, s: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
 
 /// The plates' energy at `x`, J (`angles` as from `hinge_angles`).
 pub fn plate_energy(p: &Plates, angles: &[f64]) -> f64 {
-    let mut e = 0.0;
-    for t in 0..p.area.len() {
-        let mut s = [0.0; 3];
-        for (j, &h) in p.hinges[t].iter().enumerate() {
-            if h != NO_HINGE {
-                for m in 0..3 {
-                    s[m] += angles[h as usize] * p.coefficients[t][j][m];
-                }
+    (0..p.area.len())
+        .map(|t| plate_energy_of(p, t, angles))
+        .sum()
+}
+
+/// Plate `t`'s energy, J (`angles` as from `hinge_angles`).
+#[inline]
+pub fn plate_energy_of(p: &Plates, t: usize, angles: &[f64]) -> f64 {
+    let mut s = [0.0; 3];
+    for (j, &h) in p.hinges[t].iter().enumerate() {
+        if h != NO_HINGE {
+            for m in 0..3 {
+                s[m] += angles[h as usize] * p.coefficients[t][j][m];
             }
         }
-        e += p.area[t] * (p.warp.integral(s[0]) + p.weft.integral(s[1]) + p.twist * s[2] * s[2]);
     }
-    e
+    p.area[t] * (p.warp.integral(s[0]) + p.weft.integral(s[1]) + p.twist * s[2] * s[2])
 }
 
 /// Hinge `i`'s energy at `delta` = θ − θ₀ (not with plates: see `plate_energy`), J.

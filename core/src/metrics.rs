@@ -96,7 +96,11 @@ pub fn shadow_area(triangles: &[[u32; 3]], x: &[Vec3], cell: f64) -> f64 {
         z0 = z0.min(p.z);
         z1 = z1.max(p.z);
     }
-    if !(x0.is_finite() && z0.is_finite() && x1.is_finite() && z1.is_finite()) {
+    // A cloth flung past a kilometre has no shadow worth rasterising (and no grid that fits).
+    const MAX_CELLS: f64 = 1e8;
+    if !(x0.is_finite() && z0.is_finite() && x1.is_finite() && z1.is_finite())
+        || ((x1 - x0) / cell + 1.0) * ((z1 - z0) / cell + 1.0) > MAX_CELLS
+    {
         return f64::NAN;
     }
     let (w, h) = (

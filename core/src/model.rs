@@ -434,6 +434,18 @@ impl ClothModel {
         }
     }
 
+    /// The `e`-th spring the solvers step, as (its set, its index there): the stretch springs,
+    /// then the bend springs.
+    #[inline]
+    pub fn solver_spring(&self, e: usize) -> (&Springs, usize) {
+        let stretch = self.stretch();
+        if e < stretch.len() {
+            (stretch, e)
+        } else {
+            (&self.bend_springs, e - stretch.len())
+        }
+    }
+
     pub fn particle_count(&self) -> usize {
         self.rest_positions.len()
     }

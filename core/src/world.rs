@@ -378,7 +378,7 @@ impl World {
                         substeps * 2,
                         self.settings.max_iterations
                     ),
-                    Method::Xpbd | Method::Vbd | Method::Rapier => format!(
+                    Method::Xpbd | Method::Vbd | Method::Rapier | Method::QuasiNewton => format!(
                         "raise [solver] substeps to {} or iterations above {}",
                         substeps * 2,
                         self.settings.iterations

@@ -18,7 +18,6 @@ use rayon::prelude::*;
 
 use super::{Environment, Solver, StepStats};
 use crate::contact::{self, Contacts, STICK_SPEED};
-use crate::hinge;
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, Lists, MIN_PAR_LEN};
 use crate::state::ClothState;
@@ -274,36 +273,20 @@ impl ImplicitEuler {
         scale: f64,
         g: &Vec3,
     ) {
-        let stretch = model.stretch();
-        let stretch_len = stretch.len();
-        let bend = &model.bend_springs;
         self.spring_rhs
             .par_iter_mut()
             .zip(self.spring_block.par_iter_mut())
             .enumerate()
             .with_min_len(MIN_PAR_LEN)
             .for_each(|(e, (r, block))| {
-                let (springs, i) = if e < stretch_len {
-                    (stretch, e)
-                } else {
-                    (bend, e - stretch_len)
-                };
+                let (springs, i) = model.solver_spring(e);
                 let (fa, ke) = elements::spring(springs, i, x);
                 let (a, b) = (springs.a[i] as usize, springs.b[i] as usize);
                 *r = (fa - ke * (u[a] - u[b]) * phi) * h;
                 *block = ke * scale;
             });
         let hs = &model.hinges;
-        self.hinge_grad
-            .par_iter_mut()
-            .zip(self.angles.par_iter_mut())
-            .enumerate()
-            .with_min_len(MIN_PAR_LEN)
-            .for_each(|(i, (grad, delta))| {
-                let (theta, gi) = hinge::angle_and_gradient(&hs.v[i].map(|j| x[j as usize]));
-                *grad = gi;
-                *delta = elements::hinge_excess(theta, hs.rest_angle[i]);
-            });
+        elements::hinge_geometry(hs, x, &mut self.hinge_grad, &mut self.angles);
         elements::plate_moments(hs, &self.angles, &mut self.moments);
         let (angles, moments, grads) = (&self.angles, &self.moments, &self.hinge_grad);
         self.hinge_sigma

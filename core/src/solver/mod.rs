@@ -3,12 +3,14 @@
 
 pub mod explicit;
 mod implicit;
+mod quasi_newton;
 mod rapier_peer;
 pub mod vbd;
 mod xpbd;
 
 pub use explicit::ExplicitEuler;
 pub use implicit::ImplicitEuler;
+pub use quasi_newton::QuasiNewton;
 pub use rapier_peer::RapierCloth;
 pub use vbd::VertexBlockDescent;
 pub use xpbd::Xpbd;
@@ -269,12 +271,17 @@ pub enum Method {
     Vbd,
     /// The peer: rapier3d's own soft-body cloth, `iterations` solver iterations per substep.
     Rapier,
+    /// The implicit step solved by L-BFGS on a constant prefactored matrix, contacts as
+    /// constraints: built for one or two substeps a frame; `iterations` at most per substep.
+    #[serde(rename = "quasi-newton")]
+    QuasiNewton,
 }
 
 impl Method {
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 6] = [
         Method::Explicit,
         Method::Implicit,
+        Method::QuasiNewton,
         Method::Xpbd,
         Method::Vbd,
         Method::Rapier,
@@ -287,6 +294,7 @@ impl Method {
             Method::Xpbd => "xpbd",
             Method::Vbd => "vbd",
             Method::Rapier => "rapier",
+            Method::QuasiNewton => "quasi-newton",
         }
     }
 
@@ -336,6 +344,11 @@ impl SolverSettings {
             Method::Xpbd => Box::new(Xpbd::new(model, self.iterations)),
             Method::Vbd => Box::new(VertexBlockDescent::new(model, self.iterations)),
             Method::Rapier => Box::new(RapierCloth::new(self.iterations)),
+            Method::QuasiNewton => Box::new(QuasiNewton::new(
+                model,
+                self.iterations,
+                self.newton_tolerance,
+            )),
             Method::Implicit => Box::new(ImplicitEuler::new(
                 model,
                 self.tolerance,
