@@ -223,12 +223,14 @@ struct Gather {
 pub struct QuasiNewton {
     max_iterations: usize,
     tolerance: f64,
-    /// H₀ for in-plane motion (the whole L) and for motion along the normal (bending alone).
+    /// H₀ for in-plane motion (the whole L) and for motion along the normal (the bending and
+    /// `TRANSVERSE` of the yarns).
     factor: Option<(Factor, Factor)>,
     /// Area-weighted unit normal per particle at the substep's start.
     normal: Vec<Vec3>,
     /// This substep falls back to the isotropic H₀ (a split step failed its line search).
     isotropic: bool,
+    /// This iteration takes the isotropic H₀ (every other one does: see the module header).
     alternate: bool,
     gather: Gather,
     // Per-element scratch: forces, energies, and the terms frozen at the substep's start.
