@@ -232,6 +232,10 @@ pub struct QuasiNewton {
     isotropic: bool,
     /// This iteration takes the isotropic H₀ (every other one does: see the module header).
     alternate: bool,
+    /// Per fixed chunk of particles: the air's potential and the inertia (merit partial sums).
+    partials: Vec<(f64, f64)>,
+    /// Per collider: whether the cloth can reach it this evaluation.
+    reach: Vec<bool>,
     gather: Gather,
     // Per-element scratch: forces, energies, and the terms frozen at the substep's start.
     spring_f: Vec<Vec3>,
@@ -319,6 +323,8 @@ impl QuasiNewton {
             normal: vec![Vec3::y(); n],
             isotropic: false,
             alternate: false,
+            partials: vec![(0.0, 0.0); n.div_ceil(CHUNK)],
+            reach: Vec::new(),
             gather,
             spring_f: vec![Vec3::zeros(); spring_count],
             spring_energy: vec![0.0; spring_count],
@@ -575,11 +581,11 @@ impl QuasiNewton {
         let (y, force, drag) = (&self.y, &self.force, &self.drag);
         // Air, frozen at the start (f = b − D v₁): gradient D v₁ − b, potential
         // (1/h) ΔxᵀDΔx − (D v₀ + b)·Δx.
-        let (parts, inertia): (Vec<f64>, Vec<f64>) = self
-            .raw_gradient
+        self.raw_gradient
             .par_chunks_mut(CHUNK)
+            .zip(self.partials.par_iter_mut())
             .enumerate()
-            .map(|(chunk, gs)| {
+            .for_each(|(chunk, (gs, partial))| {
                 let (mut e, mut p) = (0.0, 0.0);
                 for (k, g) in gs.iter_mut().enumerate() {
                     let i = chunk * CHUNK + k;
@@ -597,10 +603,10 @@ impl QuasiNewton {
                     }
                     *g = out;
                 }
-                (e, p)
-            })
-            .unzip();
-        merit += parts.iter().sum::<f64>() + inertia.iter().sum::<f64>();
+                *partial = (e, p);
+            });
+        merit += self.partials.iter().map(|p| p.0).sum::<f64>()
+            + self.partials.iter().map(|p| p.1).sum::<f64>();
         self.gradient.copy_from_slice(&self.raw_gradient);
         self.x = x;
         merit
@@ -615,11 +621,15 @@ impl QuasiNewton {
         }
         let thickness = model.material.thickness;
         let (lo, hi) = crate::collider::bounds(x0.iter().chain(self.x.iter()));
-        let reach: Vec<bool> = colliders
-            .iter()
-            .map(|c| c.may_reach(&lo, &hi, thickness + c.thickness))
-            .collect();
+        let mut reach = std::mem::take(&mut self.reach);
+        reach.clear();
+        reach.extend(
+            colliders
+                .iter()
+                .map(|c| c.may_reach(&lo, &hi, thickness + c.thickness)),
+        );
         if !reach.iter().any(|&r| r) {
+            self.reach = reach;
             self.contact_collider.iter_mut().for_each(|c| *c = FREE);
             return 0;
         }
@@ -648,6 +658,7 @@ impl QuasiNewton {
                     }
                 }
             });
+        self.reach = reach;
         self.contact_collider.iter().filter(|&&c| c != FREE).count()
     }
 
@@ -743,10 +754,10 @@ impl QuasiNewton {
             .zip(hold)
             .with_min_len(MIN_PAR_LEN)
             .for_each(|((q, g), hold)| *q = hold.apply(*g));
-        let order: Vec<usize> = (0..self.stored)
-            .map(|k| (self.next + HISTORY - 1 - k) % HISTORY)
-            .collect();
-        for &j in &order {
+        // The stored pairs, newest first.
+        let (stored, next) = (self.stored, self.next);
+        let order = move |k: usize| (next + HISTORY - 1 - k) % HISTORY;
+        for j in (0..stored).map(order) {
             let a = self.rho[j] * dot(&self.s_history[j], q);
             self.alpha[j] = a;
             axpy(q, -a, &self.y_history[j]);
@@ -781,7 +792,7 @@ impl QuasiNewton {
                 t - nrm[i] * nrm[i].dot(&t) + nrm[i] * normal.rhs[(i, 0)]
             };
         }
-        for &j in order.iter().rev() {
+        for j in (0..stored).rev().map(order) {
             let b = self.rho[j] * dot(&self.y_history[j], q);
             axpy(q, self.alpha[j] - b, &self.s_history[j]);
         }
