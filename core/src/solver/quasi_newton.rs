@@ -941,10 +941,16 @@ impl Solver for QuasiNewton {
         let mut contacts = self.project_contacts(model, env, x0);
         let mut merit = self.gradient(model, x0, v0, h, air);
         // Where the prediction lands a cloth on a surface, the projected prediction can be far
-        // worse than standing still (the rim stretched by the whole step): start from x₀ then.
+        // worse than standing still (the rim stretched by the whole step): start from x₀ then
+        // (pins at y: they move as driven).
         if contacts > 0 {
             self.base.copy_from_slice(&self.x);
-            self.x.copy_from_slice(x0);
+            // Standing still, except for the pins, which move as driven.
+            for (i, x) in self.x.iter_mut().enumerate() {
+                if !model.pinned[i] {
+                    *x = x0[i];
+                }
+            }
             let still_contacts = self.project_contacts(model, env, x0);
             let still = self.gradient(model, x0, v0, h, air);
             if still < merit {
