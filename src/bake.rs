@@ -1,10 +1,9 @@
 //! Baking: step a loaded scene frame by frame and write the caches as it goes.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use weft_core::{Vec3, World};
+use weft_core::{FrameStats, Vec3, World};
 use weft_exporters::mcc::MayaCacheWriter;
 use weft_exporters::mdd::MddWriter;
 use weft_exporters::pc2::Pc2Writer;
@@ -222,12 +221,21 @@ pub struct BakeReport {
     pub simulation_s: f64,
     /// Wall time converting and writing the caches (rest mesh included), s.
     pub writing_s: f64,
+    /// Largest edge strain (l/l₀ − 1) of any cloth over the whole bake.
+    pub peak_strain: f64,
+    /// Largest particle speed at the last frame, m/s (a cloth at rest is near 0).
+    pub final_max_speed: f64,
 }
 
 /// Simulates the scene and writes, per cloth, the rest mesh (`NAME_rest.obj`), and the caches the
 /// scene's output asks for (`NAME.pc2`, `NAME.mdd`, `NAME.usda`: frame 0 = rest, then one
 /// sample per frame; an OBJ per frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
-pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeReport> {
+/// `on_frame(frame, stats)` is called after each frame (1..=frames) is written.
+pub fn bake(
+    loaded: &LoadedScene,
+    out: &Path,
+    mut on_frame: impl FnMut(usize, &FrameStats),
+) -> Result<BakeReport> {
     let started = std::time::Instant::now();
     let mut simulation = std::time::Duration::ZERO;
     std::fs::create_dir_all(out)
@@ -327,20 +335,6 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
     }
     let mut world = world(loaded);
     let frames = loaded.scene.frames;
-    let bar = if progress && std::io::stderr().is_terminal() {
-        let bar = indicatif::ProgressBar::new(frames as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{prefix} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})",
-            )
-            .unwrap()
-            .progress_chars("=> "),
-        );
-        bar.set_prefix("baking");
-        bar
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
     let dt = 1.0 / loaded.scene.fps;
     // Rigid bodies: their poses per frame (weft's frame), written at the end.
     let mut body_poses: Vec<Vec<(Vec3, nalgebra::UnitQuaternion<f64>)>> = Vec::new();
@@ -357,15 +351,21 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
         body_poses.push(poses(&world));
     }
     let mut result = Ok(());
+    let (mut peak_strain, mut final_max_speed) = (0.0f64, 0.0);
     for frame in 1..=frames {
         let step = std::time::Instant::now();
         let stepped = world.step_frame(dt);
         simulation += step.elapsed();
-        if let Err(e) = stepped {
-            result = Err(anyhow::Error::new(e)
-                .context(format!("frames 0–{} were written and are valid", frame - 1)));
-            break;
-        }
+        let stats = match stepped {
+            Ok(stats) => stats,
+            Err(e) => {
+                result = Err(anyhow::Error::new(e)
+                    .context(format!("frames 0–{} were written and are valid", frame - 1)));
+                break;
+            }
+        };
+        peak_strain = peak_strain.max(stats.max_strain);
+        final_max_speed = stats.max_speed;
         if world.bodies.is_some() {
             body_poses.push(poses(&world));
         }
@@ -388,9 +388,8 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
             }
             write_obj_frames(out, lc, &x, frame, want_obj, want_plain)?;
         }
-        bar.inc(1);
+        on_frame(frame, &stats);
     }
-    bar.finish_and_clear();
     for w in pc2 {
         w.finish()?;
     }
@@ -478,5 +477,7 @@ pub fn bake(loaded: &LoadedScene, out: &Path, progress: bool) -> Result<BakeRepo
         files,
         simulation_s,
         writing_s: started.elapsed().as_secs_f64() - simulation_s,
+        peak_strain,
+        final_max_speed,
     })
 }

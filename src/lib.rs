@@ -1,5 +1,6 @@
 //! weft: a cloth simulator and vertex-cache baker. This facade ties the crates together:
-//! scene files (`scene`), built-in demos (`demo`), baking (`bake`) and the benchmark (`bench`).
+//! scene files (`scene`), built-in demos (`demo`), baking (`bake`), the bake protocol for hosts
+//! (`protocol`) and the benchmark (`bench`).
 //! The solver lives in `weft-core`, the readers in `weft-importers`, the caches in `weft-exporters`.
 
 pub mod bake;
@@ -7,6 +8,7 @@ pub mod bench;
 pub mod caches;
 pub mod chart;
 pub mod demo;
+pub mod protocol;
 pub mod references;
 pub mod scene;
 pub mod stability;

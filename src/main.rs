@@ -1,15 +1,18 @@
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use weft::scene::{LoadedScene, Scene};
 use weft::{bake, bench, demo};
 use weft_core::Method;
 
+/// `weft --version`: the version and the bake protocol that `--progress json` speaks.
+const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (protocol 1)");
+
 /// weft bakes cloth: meshes in, simulated vertex caches out.
 #[derive(Parser)]
-#[command(name = "weft", version, about, propagate_version = true)]
+#[command(name = "weft", version = VERSION, about, propagate_version = true)]
 struct Cli {
     /// Worker threads (default: all cores).
     #[arg(long, global = true)]
@@ -83,6 +86,9 @@ struct PresetsArgs {
     /// Folders of user presets (TOML) besides the built-in ones.
     #[arg(long)]
     presets: Vec<PathBuf>,
+    /// One JSON object (the protocol version and every preset with its material), for tools.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -252,8 +258,19 @@ struct BakeArgs {
     /// (overrides the scene's `edge_length`; the caches keep the file's vertices).
     #[arg(long)]
     edge_length: Option<f64>,
+    /// How the bake reports progress: `auto` (a bar where stderr is a terminal), `json` (one
+    /// JSON object a line on stdout, errors included: the bake protocol, for hosts), `none`.
+    #[arg(long, value_enum, default_value_t = Progress::Auto)]
+    progress: Progress,
     #[command(flatten)]
     solver: SolverArgs,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Progress {
+    Auto,
+    Json,
+    None,
 }
 
 #[derive(Args)]
@@ -293,14 +310,18 @@ struct BenchArgs {
 }
 
 fn main() {
-    if let Err(e) = run() {
+    let cli = Cli::parse();
+    let json = matches!(&cli.command, Command::Bake(a) if a.progress == Progress::Json);
+    if let Err(e) = run(cli) {
+        if json {
+            weft::protocol::error(&e);
+        }
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
 }
 
-fn run() -> Result<()> {
-    let cli = Cli::parse();
+fn run(cli: Cli) -> Result<()> {
     if let Some(t) = cli.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(t.max(1))
@@ -378,7 +399,32 @@ fn bake_command(a: BakeArgs) -> Result<()> {
     }
     // Solvers are built from the settings when the world is made, so overrides apply here.
     let started = std::time::Instant::now();
-    let report = bake::bake(&loaded, &a.output, true)?;
+    let frames = loaded.scene.frames;
+    let report = match a.progress {
+        Progress::Json => {
+            weft::protocol::start(&loaded, &a.output);
+            let report = bake::bake(&loaded, &a.output, |frame, _| {
+                weft::protocol::frame(frame, frames, started.elapsed().as_secs_f64())
+            })?;
+            weft::protocol::done(&report, started.elapsed().as_secs_f64());
+            report
+        }
+        Progress::Auto if std::io::stderr().is_terminal() => {
+            let bar = indicatif::ProgressBar::new(frames as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})",
+                )
+                .unwrap()
+                .progress_chars("=> "),
+            );
+            bar.set_prefix("baking");
+            let report = bake::bake(&loaded, &a.output, |_, _| bar.inc(1));
+            bar.finish_and_clear();
+            report?
+        }
+        Progress::Auto | Progress::None => bake::bake(&loaded, &a.output, |_, _| {})?,
+    };
     eprintln!(
         "baked {} frames of {} cloth(s) in {:.2} s (simulation {:.2} s, writing {:.2} s) into {}",
         report.frames,
@@ -698,6 +744,26 @@ fn preset_library(folders: &[PathBuf]) -> Result<weft_presets::Library> {
 fn presets_command(a: PresetsArgs) -> Result<()> {
     let library = preset_library(&a.presets)?;
     match (a.action.as_str(), &a.name) {
+        ("list", None) if a.json => {
+            let presets: Vec<serde_json::Value> = library
+                .all()
+                .iter()
+                .map(|p| {
+                    serde_json::json!({
+                        "name": p.name,
+                        "description": p.description,
+                        "source": p.source,
+                        "material": p.material,
+                    })
+                })
+                .collect();
+            let doc = serde_json::json!({
+                "protocol": weft::protocol::VERSION,
+                "weft": env!("CARGO_PKG_VERSION"),
+                "presets": presets,
+            });
+            println!("{doc}");
+        }
         ("list", None) => {
             for p in library.all() {
                 println!("{:<14} {}", p.name, p.description);

@@ -1,4 +1,4 @@
-"""Opt-in real-reader check (WEFT_CI_BPY=1 .ci/run): Blender's own importers, through the `bpy`
+"""Real-reader check (.ci/run): Blender's own importers, through the `bpy`
 module, read a weft bake. The rest OBJ is imported and driven by the PC2 and the MDD cache through
 Blender's Mesh Cache modifier, the GLB is imported with its shape-key animation, and at every
 frame the mesh Blender evaluates must equal the PC2 cache (float32 to 1e-5 of the extent).
@@ -10,11 +10,18 @@ import sys
 
 import bpy
 
+
+def require(ok, message):
+    # Not `assert`: it vanishes under python -O, and the check would pass whatever it read.
+    if not ok:
+        raise SystemExit(f"FAIL: {message}")
+
+
 bake, name = sys.argv[1], sys.argv[2]
 with open(f"{bake}/{name}.pc2", "rb") as f:
     data = f.read()
 magic, version, vertices, start, rate, samples = struct.unpack("<12siiffi", data[:32])
-assert magic == b"POINTCACHE2\0"
+require(magic == b"POINTCACHE2\0", f"{bake}/{name}.pc2 is not a PC2 cache")
 cache = struct.unpack(f"<{vertices * samples * 3}f", data[32:])
 extent = max(abs(c) for c in cache) or 1.0
 
@@ -37,10 +44,10 @@ def compare(label, obj, convert=lambda p: p):
     for s in range(samples):
         bpy.context.scene.frame_set(s)
         got = evaluated(obj, convert)
-        assert len(got) == vertices, f"{label}: {len(got)} vertices, the cache has {vertices}"
+        require(len(got) == vertices, f"{label}: {len(got)} vertices, the cache has {vertices}")
         want = frame(s)
         worst = max(worst, max(abs(g[k] - w[k]) for g, w in zip(got, want) for k in range(3)))
-    assert worst <= 1e-5 * extent, f"{label}: Blender's mesh is {worst} from the cache"
+    require(worst <= 1e-5 * extent, f"{label}: Blender's mesh is {worst} from the cache")
     print(f"  {label}: {samples} frames equal the PC2 cache (worst {worst:.2e})")
 
 

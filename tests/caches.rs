@@ -11,7 +11,7 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
     loaded.scene.frames = 4;
     loaded.scene.output.formats = weft::scene::FORMATS.iter().map(|f| f.to_string()).collect();
     let out = dir.path().join("out");
-    bake::bake(&loaded, &out, false).unwrap();
+    bake::bake(&loaded, &out, |_, _| {}).unwrap();
     let pc2 = caches::read(&out.join("tablecloth.pc2"), 25.0).unwrap();
     let mdd = caches::read(&out.join("tablecloth.mdd"), 25.0).unwrap();
     assert_eq!(pc2, mdd, "PC2 and MDD hold the same frames and times");
@@ -109,7 +109,7 @@ fn up_axis_and_scale_apply_to_every_format() {
     loaded.scene.output.up = "z".into();
     loaded.scene.output.scale = 100.0;
     let out = dir.path().join("out");
-    bake::bake(&loaded, &out, false).unwrap();
+    bake::bake(&loaded, &out, |_, _| {}).unwrap();
     let rest = &loaded.cloths[0].model.rest_positions;
     let pc2 = caches::read(&out.join("tablecloth.pc2"), 25.0).unwrap();
     for (p, q) in rest.iter().zip(&pc2.frames[0]) {
@@ -154,7 +154,7 @@ fn obj_frames_keep_the_inputs_texture_groups_and_materials() {
     std::fs::write(dir.path().join("scene.toml"), scene).unwrap();
     let loaded = weft::scene::Scene::load(&dir.path().join("scene.toml")).unwrap();
     let out = dir.path().join("out");
-    bake::bake(&loaded, &out, false).unwrap();
+    bake::bake(&loaded, &out, |_, _| {}).unwrap();
     let frame = std::fs::read_to_string(out.join("sheet_obj").join("sheet_0002.obj")).unwrap();
     assert!(
         frame.contains("mtllib cloth.mtl") && frame.contains("usemtl cotton"),
@@ -197,7 +197,7 @@ fn a_gltf_cloth_is_written_back_into_its_own_file() {
         loaded.scene.output.formats = vec!["gltf".into(), "pc2".into()];
         loaded.scene.output.up = up.into();
         loaded.scene.output.scale = scale;
-        bake::bake(&loaded, dir.path(), false).unwrap();
+        bake::bake(&loaded, dir.path(), |_, _| {}).unwrap();
         let glb = dir.path().join("cloth.glb");
         let pc2 = caches::read(&dir.path().join("cloth.pc2"), 25.0).unwrap();
         let played = caches::read(&glb, 25.0).unwrap();
@@ -260,7 +260,7 @@ fn bodies_are_written_as_animated_nodes() {
     let mut loaded = demo::load("hammock", 8).unwrap();
     loaded.scene.frames = 12;
     loaded.scene.output.formats = vec!["gltf".into(), "usd".into()];
-    bake::bake(&loaded, dir.path(), false).unwrap();
+    bake::bake(&loaded, dir.path(), |_, _| {}).unwrap();
     let raw = weft_importers::gltf::read_raw(&dir.path().join("hammock.glb"))
         .unwrap()
         .json;

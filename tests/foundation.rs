@@ -118,7 +118,7 @@ fn the_bake_writes_pc2_and_obj_frames_in_file_order() {
     std::fs::write(&scene_path, scene).unwrap();
     let loaded = Scene::load(&scene_path).unwrap();
     let out = dir.path().join("out");
-    bake::bake(&loaded, &out, false).unwrap();
+    bake::bake(&loaded, &out, |_, _| {}).unwrap();
     let cache = weft_exporters::pc2::read(&out.join("sheet.pc2")).unwrap();
     assert_eq!((cache.vertices, cache.frames.len()), (5, 6));
     assert_eq!(cache.frames[0][4], [0.5, 1.0, -0.5]);
@@ -169,7 +169,7 @@ fn a_refined_cloth_moves_as_the_finer_mesh_and_caches_the_files_vertices() {
     assert!(c.coarse.as_deref().unwrap().contains("edge_length"));
     assert!(write(8, None).cloths[0].coarse.is_some());
     let out = dir.path().join("out");
-    bake::bake(&coarse, &out, false).unwrap();
+    bake::bake(&coarse, &out, |_, _| {}).unwrap();
     let cache = weft_exporters::pc2::read(&out.join("sheet8.pc2")).unwrap();
     assert_eq!((cache.vertices, cache.frames.len()), (81, 11));
     let mut world = bake::world(&fine);
