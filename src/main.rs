@@ -223,11 +223,11 @@ impl SolverArgs {
 }
 
 #[derive(Args)]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["scene", "demo"])))]
 struct BakeArgs {
     /// Scene file (TOML). Not needed with --demo.
-    #[arg(required_unless_present = "demo", conflicts_with = "demo")]
     scene: Option<PathBuf>,
-    /// Built-in scene instead of a file: tablecloth.
+    /// Built-in scene instead of a file: tablecloth, hammock, drop-on-box, paddle or flag.
     #[arg(long)]
     demo: Option<String>,
     /// Subdivisions a side of the demo's cloth.

@@ -543,11 +543,15 @@ mod tests {
             drop < 0.8 * q * l.powi(4) / (8.0 * b),
             "friction holds it up"
         );
-        let (b, q) = (2e-3, 1.4715);
-        assert_eq!(
-            strip_elastica_with_hysteresis(l, 20, b, 0.0, q),
-            strip_elastica(l, 20, b, q)
+        // Without friction, the linear beam's q L⁴ / 8B (a closed form, not `strip_elastica`):
+        // fails if the friction-free branch integrates anything but the plain elastica.
+        let plain = strip_elastica_with_hysteresis(l, segments, b, 0.0, q).1;
+        let linear = q * l.powi(4) / (8.0 * b);
+        assert!(
+            (plain - linear).abs() < 1e-3 * linear,
+            "{plain} vs {linear}"
         );
+        let (b, q) = (2e-3, 1.4715);
         // The strip's clamp acts half an element inside it (see `strip_elastica`).
         let half = 0.5 * l / 20.0;
         let root_moment = q * ((l + half).powi(2) - half * half) / 2.0;

@@ -184,6 +184,8 @@ kinds = [e["event"] for e in events]
 check(kinds[0] == "start" and events[0]["protocol"] == 1 and kinds[-1] == "done",
       "start (protocol 1) first, done last")
 check(job.frames == list(range(1, 40)), "frames counted 1..39 in order")
+check(any("too coarse" in w for w in job.warnings()),
+      "weft's warnings reach the add-on (the 5 cm grid is too coarse for cotton's folds)")
 check(all(os.path.exists(f) for f in done["files"]) and any(f.endswith("Cloth.pc2") for f in done["files"]),
       "the final line's files exist")
 job = addon.runner.BakeJob(weft_binary, os.path.join(folder, "scene.toml"),

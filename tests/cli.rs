@@ -159,3 +159,269 @@ fn an_unstable_bake_reports_frame_cause_and_remedy() {
     assert!(!unstable["remedy"].as_str().unwrap().is_empty());
     assert_eq!(unstable["cloth"], "tablecloth");
 }
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// A refusal: exit status 1 (2 for clap's argument errors) and a message naming `needles`.
+fn refused(args: &[&str], code: i32, needles: &[&str]) {
+    let out = weft(args);
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "weft {args:?}: {}",
+        stderr(&out)
+    );
+    let text = stderr(&out);
+    for n in needles {
+        assert!(text.contains(n), "weft {args:?} should say `{n}`: {text}");
+    }
+}
+
+#[test]
+fn help_lists_what_exists() {
+    let out = weft(&["--help"]);
+    assert!(out.status.success());
+    let text = stdout(&out);
+    for sub in [
+        "bake",
+        "bench",
+        "chart",
+        "stability",
+        "inspect",
+        "convert",
+        "presets",
+        "test-fabric",
+    ] {
+        assert!(text.contains(sub), "--help lacks `{sub}`: {text}");
+    }
+    let bake = stdout(&weft(&["bake", "--help"]));
+    for word in [
+        "pc2",
+        "mdd",
+        "mcc",
+        "usd",
+        "gltf",
+        "obj-plain",
+        "implicit",
+        "quasi-newton",
+        "xpbd",
+        "vbd",
+        "--progress",
+        "json",
+    ] {
+        assert!(bake.contains(word), "bake --help lacks `{word}`");
+    }
+    for demo in weft::demo::NAMES {
+        assert!(bake.contains(demo), "bake --help lacks the demo `{demo}`");
+    }
+}
+
+#[test]
+fn bake_refuses_bad_arguments_by_name() {
+    refused(&["bake"], 2, &["--demo"]);
+    refused(
+        &["bake", "--demo", "nosuch"],
+        1,
+        &["nosuch", "tablecloth", "hammock"],
+    );
+    let flags: [(&[&str], &[&str]); 5] = [
+        (&["--format", "png"], &["png", "pc2", "usd"]),
+        (&["--solver", "magic"], &["magic", "implicit", "vbd"]),
+        (&["--substeps", "0"], &["--substeps"]),
+        (&["--scale", "0"], &["--scale"]),
+        (&["--tolerance", "2"], &["--tolerance"]),
+    ];
+    for (extra, needles) in flags {
+        let mut args = vec![
+            "bake",
+            "--demo",
+            "tablecloth",
+            "--subdivisions",
+            "4",
+            "--frames",
+            "1",
+        ];
+        args.extend_from_slice(extra);
+        let dir = tempfile::tempdir().unwrap();
+        args.extend(["-o", dir.path().to_str().unwrap()]);
+        refused(&args, 1, needles);
+    }
+    refused(
+        &["bake", "--demo", "tablecloth", "--progress", "loud"],
+        2,
+        &["loud", "json"],
+    );
+}
+
+/// `--write-scene` writes a scene file and mesh that bake like the demo itself (to float32
+/// rounding of the OBJ's rest positions); `inspect` describes the cache, `convert` turns it
+/// into MDD and refuses a rest mesh with another vertex count.
+#[test]
+fn write_scene_inspect_and_convert_through_the_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let out = weft(&[
+        "bake",
+        "--demo",
+        "tablecloth",
+        "--subdivisions",
+        "5",
+        "--write-scene",
+        &d("scene"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let scene = d("scene/tablecloth.toml");
+    assert!(Path::new(&scene).exists() && Path::new(&d("scene/tablecloth.obj")).exists());
+    for (args, folder) in [
+        (vec!["bake", scene.as_str()], "from_file"),
+        (
+            vec!["bake", "--demo", "tablecloth", "--subdivisions", "5"],
+            "demo",
+        ),
+    ] {
+        let mut args = args;
+        let o = d(folder);
+        args.extend(["--frames", "3", "--format", "pc2", "-o", o.as_str()]);
+        let out = weft(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    let a = weft::caches::read(Path::new(&d("from_file/tablecloth.pc2")), 25.0).unwrap();
+    let b = weft::caches::read(Path::new(&d("demo/tablecloth.pc2")), 25.0).unwrap();
+    assert_eq!((a.vertices, a.frames.len()), (36, 4));
+    for (p, q) in a.frames.iter().flatten().zip(b.frames.iter().flatten()) {
+        assert!((0..3).all(|k| (p[k] - q[k]).abs() < 1e-5), "{p:?} vs {q:?}");
+    }
+    let pc2 = d("demo/tablecloth.pc2");
+    let out = weft(&["inspect", &pc2]);
+    assert!(out.status.success());
+    let text = stdout(&out);
+    assert!(text.contains("36") && text.contains('4'), "{text}");
+    refused(&["inspect", &d("nothing.pc2")], 1, &["nothing.pc2"]);
+    let out = weft(&[
+        "convert",
+        &pc2,
+        &d("converted.mdd"),
+        "--rest",
+        &d("demo/tablecloth_rest.obj"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let mdd = weft::caches::read(Path::new(&d("converted.mdd")), 25.0).unwrap();
+    assert_eq!(mdd, b);
+    // A rest mesh of another size: refused, naming both counts.
+    let out = weft(&[
+        "bake",
+        "--demo",
+        "tablecloth",
+        "--subdivisions",
+        "3",
+        "--frames",
+        "1",
+        "-o",
+        &d("small"),
+    ]);
+    assert!(out.status.success());
+    refused(
+        &[
+            "convert",
+            &pc2,
+            &d("wrong.mdd"),
+            "--rest",
+            &d("small/tablecloth_rest.obj"),
+        ],
+        1,
+        &["36", "16", "not baked for this mesh"],
+    );
+    assert!(!Path::new(&d("wrong.mdd")).exists());
+}
+
+#[test]
+fn presets_and_textile_tests_through_the_binary() {
+    let out = weft(&["presets"]);
+    assert!(out.status.success() && stdout(&out).contains("denim"));
+    let show = stdout(&weft(&["presets", "show", "cotton"]));
+    assert!(show.contains("N·m") && show.contains("kg/m²"), "{show}");
+    refused(&["presets", "show", "tweed"], 1, &["tweed"]);
+    refused(&["presets", "burn"], 1, &["burn", "list", "show"]);
+    let out = weft(&[
+        "test-fabric",
+        "cantilever",
+        "cotton",
+        "--segments",
+        "10",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(r["bending_length_m"].as_f64().unwrap() > 0.005);
+    refused(
+        &["test-fabric", "crumple", "cotton"],
+        1,
+        &["crumple", "cantilever", "cusick"],
+    );
+}
+
+#[test]
+fn bench_through_the_binary() {
+    let out = weft(&[
+        "bench",
+        "tablecloth",
+        "--subdivisions",
+        "4",
+        "--json",
+        "--substeps",
+        "2",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let r: Value = serde_json::from_str(stdout(&out).lines().next().unwrap()).unwrap();
+    assert_eq!(r["vertices"], 25);
+    assert!(r["drape_coefficient"].as_f64().unwrap().is_finite());
+    refused(
+        &["bench", "everything"],
+        1,
+        &["everything", "tablecloth", "export"],
+    );
+}
+
+/// `chart` writes its four files and prints a row per setting; `chart` and `stability` refuse an
+/// unknown solver by name before any work (a stability map itself takes half a minute a solver:
+/// `tests/solvers.rs` covers what it computes).
+#[test]
+fn chart_and_stability_through_the_binary() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = dir.path().to_str().unwrap();
+    let out = weft(&[
+        "chart",
+        "catenary",
+        "--subdivisions",
+        "6",
+        "--solvers",
+        "implicit",
+        "-o",
+        o,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for ext in ["csv", "json", "svg", "png"] {
+        assert!(
+            dir.path().join(format!("catenary_6.{ext}")).exists(),
+            "no .{ext}"
+        );
+    }
+    assert!(stdout(&out).contains("implicit"));
+    refused(
+        &["chart", "catenary", "--solvers", "magic", "-o", o],
+        1,
+        &["magic", "implicit", "rapier"],
+    );
+    refused(&["chart", "origami", "-o", o], 1, &["origami"]);
+    refused(
+        &["stability", "--solvers", "magic", "-o", o],
+        1,
+        &["magic", "explicit"],
+    );
+}

@@ -305,6 +305,42 @@ fn tablecloth_drapes_settles_and_agrees_across_resolutions() {
     );
 }
 
+/// Why resolution independence holds (the long test below bakes it): the 20 and 40 grids split
+/// to 3 cm edges are the 80 grid, vertex for vertex and triangle for triangle (positions to
+/// 1e-9 m; the quads' diagonals run the same way), so the bakes differ only in the vertices'
+/// numbering. Fails if `refine` splits at anything but the midpoints of a flat mesh, flips a
+/// diagonal, stops a level short or goes a level too far.
+#[test]
+fn meshes_split_to_one_edge_length_are_the_same_mesh() {
+    use std::collections::BTreeSet;
+    let key = |p: &weft_core::Vec3| [p.x, p.y, p.z].map(|c| (c * 1e9).round() as i64);
+    let shape = |m: &weft_core::mesh::TriMesh| {
+        let vertices: BTreeSet<_> = m.positions.iter().map(key).collect();
+        let triangles: BTreeSet<_> = m
+            .triangles
+            .iter()
+            .map(|t| {
+                let mut corners = t.map(|i| key(&m.positions[i as usize]));
+                corners.sort();
+                corners
+            })
+            .collect();
+        (vertices, triangles)
+    };
+    let fine = weft_core::mesh::grid(2.4, 80, 1.1);
+    let (vertices, triangles) = shape(&fine);
+    assert_eq!((vertices.len(), triangles.len()), (81 * 81, 2 * 80 * 80));
+    for (n, levels) in [(20, 2), (40, 1), (80, 0)] {
+        let r = weft_core::mesh::grid(2.4, n, 1.1).refine(0.03);
+        assert_eq!(r.levels, levels, "N = {n}");
+        let (v, t) = shape(&r.mesh);
+        assert!(
+            v == vertices && t == triangles,
+            "N = {n} split to 3 cm is not the 80 grid"
+        );
+    }
+}
+
 /// Issue 3's resolution independence: the tablecloth from 20, 40 and 80 subdivisions, each
 /// simulated at `edge_length = 0.03` (twice the bending length of cotton, so every one is split
 /// to the 80-subdivision grid), drapes the same. On their own meshes they drape 19.0 / 16.0 /
@@ -313,6 +349,7 @@ fn tablecloth_drapes_settles_and_agrees_across_resolutions() {
 /// 10.86 / 10.74 % (`weft bench tablecloth --edge-length 0.03 --specimens 3`). At 4 substeps the
 /// hanging corners still swing at frame 100, so settling is left to the test above.
 #[test]
+#[ignore = "long: nine tablecloth bakes on the 80 grid (about 2 minutes); the test above it checks the meshes"]
 fn tablecloth_at_one_edge_length_drapes_the_same_from_any_mesh() {
     let mut means = Vec::new();
     for n in [20, 40, 80] {

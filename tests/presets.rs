@@ -68,29 +68,45 @@ fn the_cantilever_test_recovers_each_presets_rigidity() {
 /// / 77.3 %. Between them the coefficient moves with the number of folds the mesh favours:
 /// cotton at 19 / 21 / 24 / 26 / 31 / 36 rings gives 55.5 / 53.6 / 51.7 / 53.9 / 54.2 / 53.3 %
 /// with 8 / 7 / 6 / 7 / 7 / 7 nodes. With edge springs it locked: 63.5 % at 19 rings.
+fn drape(name: &str, rings: usize, specimens: usize) -> f64 {
+    let library = weft_presets::Library::built_in();
+    let preset = library.get(name).unwrap();
+    let (r, _, _) = weft::textile::cusick(&preset, &Default::default(), rings, specimens).unwrap();
+    assert!(r.final_speed < 0.01, "{name} settled: {}", r.final_speed);
+    // A drapemeter's cloth hangs in folds: a coefficient near 100 % is a cloth that did not
+    // bend, near 0 % one that fell off or through the support, and 4–12 nodes is what woven
+    // fabrics of this size throw (cotton: 6–8 at every resolution measured).
+    assert!(
+        (20.0..95.0).contains(&r.drape_coefficient),
+        "{name}: {} %",
+        r.drape_coefficient
+    );
+    assert!((4..=12).contains(&r.nodes), "{name}: {} nodes", r.nodes);
+    r.drape_coefficient
+}
+
+/// The ordering, from one specimen each (the gaps, about 9 and 25 points, are several times a
+/// specimen's spread of 1–2 points): fails if bending rigidity or weight stops mattering.
 #[test]
 fn the_cusick_drapemeter_orders_the_fabrics() {
-    let library = weft_presets::Library::built_in();
-    let dc = |name: &str, rings: usize| {
-        let (r, _, _) =
-            weft::textile::cusick(&library.get(name).unwrap(), &Default::default(), rings, 3)
-                .unwrap();
-        assert!(r.final_speed < 0.01, "{name} settled: {}", r.final_speed);
-        assert!(
-            (0.0..100.0).contains(&r.drape_coefficient),
-            "{name}: {}",
-            r.drape_coefficient
-        );
-        assert!((3..=20).contains(&r.nodes), "{name}: {} nodes", r.nodes);
-        r.drape_coefficient
-    };
-    let (silk, cotton, denim) = (dc("silk", 18), dc("cotton", 18), dc("denim", 18));
+    let (silk, cotton, denim) = (
+        drape("silk", 18, 1),
+        drape("cotton", 18, 1),
+        drape("denim", 18, 1),
+    );
     assert!(
-        silk < cotton && cotton < denim,
+        silk + 3.0 < cotton && cotton + 10.0 < denim,
         "silk {silk}, cotton {cotton}, denim {denim}"
     );
-    for (name, coarse) in [("cotton", cotton), ("denim", denim)] {
-        let fine = dc(name, 30);
+}
+
+/// The long run (`cargo test --workspace -- --ignored`): three-specimen means move by under 3
+/// points between 18 and 30 rings.
+#[test]
+#[ignore = "long: three specimens at 18 and 30 rings (about 75 s)"]
+fn the_cusick_drapemeter_converges_with_resolution() {
+    for name in ["cotton", "denim"] {
+        let (coarse, fine) = (drape(name, 18, 3), drape(name, 30, 3));
         assert!(
             (fine - coarse).abs() < 3.0,
             "{name}: {coarse} at 18 rings, {fine} at 30"

@@ -28,14 +28,38 @@ fn implicit_meets_the_references() {
     assert!(sag.relative_error < 0.01, "{sag:?}");
     let stretch = references::static_stretch(&s, 40).unwrap();
     assert!(stretch.relative_error < 0.02, "{stretch:?}");
-    // The cantilever converges to the elastica as the strip is refined; 3 % from 40 segments on.
-    let tips: Vec<_> = [40, 80]
+    // The cantilever against the clamp-corrected elastica (`strip_elastica`): 3 % at 20, 40
+    // and 80 segments.
+    let tips: Vec<_> = [20, 40, 80]
         .map(|n| references::cantilever(&s, n).unwrap())
         .into_iter()
         .collect();
     for t in &tips {
         assert!(t.relative_error < 0.03, "{t:?}");
     }
+    // And against the plain large-deflection elastica, without that correction: the error
+    // falls as 1/N (each halving of the elements halves it), and the Richardson extrapolation
+    // 2 d₈₀ − d₄₀, which removes the 1/N term, lies within 0.5 % of it. Measured: 6.68 / 3.36 /
+    // 1.65 % at 20 / 40 / 80 (ratios 0.50, 0.49), extrapolated 0.05 % from the elastica's
+    // 109.58 mm. Fails if the strip converges to anything but the elastica (a rigidity off by
+    // any factor, or a correction that hides an error that does not vanish with N).
+    let m = references::cantilever_material();
+    let elastica = references::elastica_tip(0.2, m.bending, m.density * 9.81).abs();
+    let drops: Vec<f64> = tips.iter().map(|t| t.measured.abs()).collect();
+    let errors: Vec<f64> = drops.iter().map(|d| (d - elastica) / elastica).collect();
+    for k in 1..3 {
+        let ratio = errors[k] / errors[k - 1];
+        assert!(
+            (0.4..0.6).contains(&ratio),
+            "the error against the elastica ({errors:?} at 20, 40, 80) does not fall as 1/N"
+        );
+    }
+    let extrapolated = 2.0 * drops[2] - drops[1];
+    eprintln!("cantilever: elastica {elastica} m, drops {drops:?}, errors {errors:?}, extrapolated {extrapolated}");
+    assert!(
+        (extrapolated - elastica).abs() < 0.005 * elastica,
+        "extrapolated {extrapolated} m, elastica {elastica} m (drops {drops:?})"
+    );
 }
 
 /// XPBD and VBD are exact in free fall up to backward Euler's O(h) position error (h / t), and
@@ -294,4 +318,36 @@ fn a_falling_sheet_reaches_terminal_speed_and_hovers_in_an_updraft() {
             "{method:?} in the updraft: {hover} m/s"
         );
     }
+}
+
+/// The rapier peer (rapier3d's own soft-body cloth fed weft's model). Free fall: rapier splits
+/// each step into `iterations` substeps of symplectic Euler, so after t its drop is
+/// ½ g t² (1 + h/(i t)) with h the weft substep and i the iterations (measured: 2.54e-4 at
+/// i = 10 and 5.10e-4 at i = 5, against 2.50e-4 and 5.00e-4). Fails if the adapter loses gravity,
+/// the masses or the time step. The catenary (a 1.2 m strip pinned over a 1 m span) within
+/// 4 % (measured 3.06 %): fails if the pins let go or the edges stop carrying the weight.
+#[test]
+fn the_rapier_peer_falls_and_hangs() {
+    let t = 2.0; // `free_fall` drops for 50 frames at 25 fps
+    for iterations in [5, 10] {
+        let fall = references::free_fall(&settings(Method::Rapier, 8, iterations), 8).unwrap();
+        let h = 1.0 / 25.0 / 8.0;
+        let theory = h / (iterations as f64 * t);
+        assert!(
+            (fall.relative_error - theory).abs() < 0.1 * theory,
+            "{iterations} iterations: {fall:?}, symplectic Euler's error {theory}"
+        );
+    }
+    let sag = references::catenary(&settings(Method::Rapier, 8, 10), 20, 1.2).unwrap();
+    assert!(sag.relative_error < 0.04, "{sag:?}");
+}
+
+/// Known gap, found by this test: the peer stretches ten times more than weft's stiffness says
+/// (0.61 mm against 0.059 mm in the static stretch): its edges' spring frequency does not carry
+/// cotton's 2000 N/m. Run with `cargo test -- --ignored`.
+#[test]
+#[ignore = "known gap: rapier's edges are 10x softer than weft's stretch stiffness"]
+fn the_rapier_peer_stretches_as_the_material_says() {
+    let stretch = references::static_stretch(&settings(Method::Rapier, 8, 10), 20).unwrap();
+    assert!(stretch.relative_error < 0.05, "{stretch:?}");
 }

@@ -8,18 +8,25 @@ import sys
 
 from pxr import Gf, Usd, UsdGeom
 
+
+def require(ok, message):
+    # Not `assert`: it vanishes under python -O, and the check would pass whatever it read.
+    if not ok:
+        raise SystemExit(f"FAIL: {message}")
+
+
 usda, track = sys.argv[1], sys.argv[2]
 stage = Usd.Stage.Open(usda)
-assert stage, f"usd-core could not open {usda}"
+require(stage, f"usd-core could not open {usda}")
 doc = json.load(open(track))
 root = stage.GetDefaultPrim()
 cache = UsdGeom.XformCache()
 worst = 0.0
 for k, name in enumerate(doc["bodies"]):
     prim = root.GetChild(name)
-    assert prim, f"no prim for body {name}"
+    require(prim, f"no prim for body {name}")
     shape = prim.GetChild("shape")
-    assert shape and shape.GetTypeName() in ("Cube", "Sphere", "Cylinder", "Capsule"), shape
+    require(shape and shape.GetTypeName() in ("Cube", "Sphere", "Cylinder", "Capsule"), shape)
     for frame in doc["frames"]:
         cache.SetTime(Usd.TimeCode(frame["frame"]))
         m = cache.GetLocalToWorldTransform(prim)
@@ -29,8 +36,8 @@ for k, name in enumerate(doc["bodies"]):
         q = m.ExtractRotationQuat()
         x, y, z, w = frame["bodies"][k]["rotation_xyzw"]
         d = abs(Gf.Dot(q, Gf.Quatd(w, x, y, z)))
-        assert d > 1 - 1e-5, (name, frame["frame"], q, (x, y, z, w))
-assert worst < 1e-5, f"translations differ by {worst}"
+        require(d > 1 - 1e-5, (name, frame["frame"], q, (x, y, z, w)))
+require(worst < 1e-5, f"translations differ by {worst}")
 print(
     f"usd-core {'.'.join(map(str, Usd.GetVersion()))} read {usda}: {len(doc['bodies'])} bodies "
     f"at {len(doc['frames'])} time codes where bodies.json puts them (worst {worst:g})"

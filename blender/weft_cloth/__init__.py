@@ -246,6 +246,8 @@ class WEFT_OT_bake(bpy.types.Operator):
         except runner.WeftError as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
+        for w in bake.job.warnings():
+            self.report({"WARNING"}, w)
         self.report({"INFO"}, f"weft baked {bake.frames} frames in {seconds:.1f} s")
         return {"FINISHED"}
 
@@ -289,6 +291,8 @@ class WEFT_OT_bake(bpy.types.Operator):
             self._end(context, "failed")
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
+        for w in self._bake.job.warnings():
+            self.report({"WARNING"}, w)
         self._end(context, f"baked {self._bake.frames} frames in {seconds:.1f} s")
         self.report({"INFO"}, f"weft baked {self._bake.frames} frames in {seconds:.1f} s")
         return {"FINISHED"}

@@ -148,6 +148,10 @@ class BakeJob:
         for t in self._threads:
             t.join()
 
+    def warnings(self):
+        """weft's warnings (a mesh too coarse for the fabric's folds…), as it printed them."""
+        return [line[len("warning: "):] for line in self.stderr if line.startswith("warning: ")]
+
     def result(self):
         """The `done` event, or WeftError with weft's message."""
         self.poll()

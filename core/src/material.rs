@@ -453,3 +453,57 @@ impl Material {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Curve;
+
+    /// Piecewise-linear curves, worked by hand: (0, 0), (1, 2), (3, 3). Fails if interpolation
+    /// picks the wrong segment, the extrapolation beyond the last point loses its slope, the odd
+    /// extension loses its sign, or the integral (the energy) misses a segment.
+    #[test]
+    fn a_point_curve_interpolates_extrapolates_and_integrates() {
+        let c = Curve::new(&[0.0, 1.0, 3.0], &[0.0, 2.0, 3.0], &[]).unwrap();
+        assert_eq!(c.eval(0.5), (1.0, 2.0));
+        assert_eq!(c.eval(1.0), (2.0, 2.0));
+        assert_eq!(c.eval(2.0), (2.5, 0.5));
+        // Beyond the last point: the last segment's slope.
+        assert_eq!(c.eval(5.0), (4.0, 0.5));
+        // Odd: y(−x) = −y(x), the slope even.
+        assert_eq!(c.eval(-2.0), (-2.5, 0.5));
+        // ∫₀² y = ∫₀¹ 2x + ∫₁² (2 + (x − 1)/2) = 1 + 2.25.
+        assert!((c.integral(2.0) - 3.25).abs() < 1e-15);
+        assert!((c.integral(-2.0) - 3.25).abs() < 1e-15);
+        // ∫₀⁵ = 1 + (2·4 + ½·0.5·4²): the last segment carries on to 5.
+        assert!((c.integral(5.0) - 13.0).abs() < 1e-12);
+    }
+
+    /// y = 2x + 3x² (in |x|, odd): y(2) = 16, y′(2) = 14, ∫₀² = 4 + 8.
+    #[test]
+    fn a_polynomial_curve_evaluates_with_its_derivative() {
+        let c = Curve::new(&[], &[], &[2.0, 3.0]).unwrap();
+        assert_eq!(c.eval(2.0), (16.0, 14.0));
+        assert_eq!(c.eval(-2.0), (-16.0, 14.0));
+        assert!((c.integral(2.0) - 12.0).abs() < 1e-12);
+        // The integral's derivative is the curve.
+        let h = 1e-6;
+        let fd = (c.integral(0.7 + h) - c.integral(0.7 - h)) / (2.0 * h);
+        assert!((fd - c.eval(0.7).0).abs() < 1e-8);
+    }
+
+    /// Every refusal names what is wrong.
+    #[test]
+    fn bad_curves_are_refused_with_a_reason() {
+        let refused = |x: &[f64], y: &[f64], p: &[f64]| Curve::new(x, y, p).unwrap_err();
+        assert!(refused(&[0.0, 1.0], &[0.0], &[]).contains("as many values"));
+        assert!(refused(&[0.0], &[0.0], &[]).contains("at least two"));
+        assert!(refused(&[0.1, 1.0], &[0.0, 1.0], &[]).contains("origin"));
+        assert!(refused(&[0.0, 2.0, 1.0], &[0.0, 1.0, 2.0], &[]).contains("increasing"));
+        assert!(refused(&[0.0, 1.0, 2.0], &[0.0, 2.0, 1.0], &[]).contains("must not fall"));
+        assert!(refused(&[], &[], &[1.0, -5.0]).contains("must not fall"));
+        assert!(refused(&[0.0, 1.0], &[0.0, 0.0], &[]).contains("rise above zero"));
+        assert!(refused(&[0.0, 1.0], &[0.0, f64::NAN], &[]).contains("finite"));
+        assert!(refused(&[], &[], &[]).contains("neither"));
+        assert!(refused(&[0.0, 1.0], &[0.0, 1.0], &[1.0]).contains("both"));
+    }
+}

@@ -218,4 +218,18 @@ mod tests {
         assert!((b - 2.0).abs() < 0.03, "{b}");
         assert!((drape_coefficient(4.0, 0.5, 4.0) - 100.0).abs() < 1e-12);
     }
+
+    /// Cusick's formula away from its fixed points (100 % flat, 0 % hanging straight down): a
+    /// 0.9 m-radius table under a 2.4 m square (5.76 m²) casting a 4 m² shadow gives
+    /// (4 − 0.81π) / (5.76 − 0.81π) = 1.4553 / 3.2153 = 45.26 %. Fails for a formula that drops
+    /// the support's area from either side, or takes a radius for a diameter.
+    #[test]
+    fn the_drape_coefficient_between_its_limits() {
+        let support = std::f64::consts::PI * 0.81;
+        let d = drape_coefficient(4.0, 0.9, 5.76);
+        assert!((d - 100.0 * (4.0 - support) / (5.76 - support)).abs() < 1e-12);
+        assert!((d - 45.26).abs() < 0.01, "{d}");
+        // A shadow no larger than the table: 0 %.
+        assert!(drape_coefficient(support, 0.9, 5.76).abs() < 1e-12);
+    }
 }

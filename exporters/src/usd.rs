@@ -5,16 +5,23 @@
 //! renamed into place by `finish`.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use crate::{check_frame, temporary_path, ExportError};
+
+/// Characters kept for `endTimeCode`'s value (any `usize`, padded with spaces).
+const END_WIDTH: usize = 20;
 
 pub struct UsdWriter {
     path: PathBuf,
     tmp: PathBuf,
     file: BufWriter<File>,
     vertices: usize,
+    /// Where the header's `endTimeCode` value starts (padded to `END_WIDTH`, rewritten by
+    /// `finish`), and the last frame written.
+    end_offset: u64,
+    last_time_code: Option<usize>,
     frames: usize,
     /// `primvars:st` lines, written after the points.
     texture: Option<String>,
@@ -71,17 +78,23 @@ impl UsdWriter {
         let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(path, e))?);
         let prim = prim_name(name);
         let header = format!(
-            "#usda 1.0\n(\n    defaultPrim = \"{prim}\"\n    metersPerUnit = {meters_per_unit}\n    upAxis = \"{up}\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = {start}\n    endTimeCode = {end}\n    doc = \"baked by weft\"\n)\n\ndef Xform \"{prim}\"\n{{\n    def Mesh \"cloth\"\n    {{\n        int[] faceVertexCounts = [{}]\n        int[] faceVertexIndices = [{}]\n        uniform token subdivisionScheme = \"none\"\n        uniform token orientation = \"rightHanded\"\n        point3f[] points.timeSamples = {{\n",
+            "#usda 1.0\n(\n    defaultPrim = \"{prim}\"\n    metersPerUnit = {meters_per_unit}\n    upAxis = \"{up}\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = {start}\n    endTimeCode = {end:<END_WIDTH$}\n    doc = \"baked by weft\"\n)\n\ndef Xform \"{prim}\"\n{{\n    def Mesh \"cloth\"\n    {{\n        int[] faceVertexCounts = [{}]\n        int[] faceVertexIndices = [{}]\n        uniform token subdivisionScheme = \"none\"\n        uniform token orientation = \"rightHanded\"\n        point3f[] points.timeSamples = {{\n",
             list(faces.iter().map(|f| f.len())),
             list(faces.iter().flatten()),
         );
         file.write_all(header.as_bytes())
             .map_err(|e| ExportError::io(path, e))?;
+        let end_offset = header
+            .find("endTimeCode = ")
+            .expect("the header names its end")
+            + "endTimeCode = ".len();
         Ok(UsdWriter {
             path: path.to_path_buf(),
             tmp,
             file,
             vertices,
+            end_offset: end_offset as u64,
+            last_time_code: None,
             frames: 0,
             texture: None,
             normals: None,
@@ -138,6 +151,7 @@ impl UsdWriter {
         );
         writeln!(self.file, "            {time_code}: [{points}],")
             .map_err(|e| ExportError::io(&self.path, e))?;
+        self.last_time_code = Some(time_code);
         if let Some(n) = &mut self.normals {
             let normals = crate::obj::welded_vertex_normals(positions, &n.faces, Some(&n.weld));
             let text = list(
@@ -152,7 +166,8 @@ impl UsdWriter {
         Ok(())
     }
 
-    /// Closes the stage and renames it into place.
+    /// Closes the stage and renames it into place. Its `endTimeCode` becomes the last frame
+    /// written: a bake that stopped early (unstable) claims no frame it does not hold.
     pub fn finish(self) -> Result<(), ExportError> {
         let UsdWriter {
             path,
@@ -160,6 +175,8 @@ impl UsdWriter {
             mut file,
             texture,
             normals,
+            end_offset,
+            last_time_code,
             ..
         } = self;
         let side = normals.as_ref().map(|n| n.path.clone());
@@ -180,7 +197,12 @@ impl UsdWriter {
                 file.write_all(t.as_bytes())?;
             }
             file.write_all(b"    }\n}\n")?;
-            file.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+            let mut file = file.into_inner().map_err(|e| e.into_error())?;
+            if let Some(end) = last_time_code {
+                file.seek(SeekFrom::Start(end_offset))?;
+                file.write_all(format!("{end:<END_WIDTH$}").as_bytes())?;
+            }
+            file.sync_all()?;
             std::fs::rename(&tmp, &path)
         })();
         if let Some(side) = side {

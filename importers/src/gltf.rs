@@ -91,6 +91,19 @@ fn parse_nodes(path: &Path, bytes: &[u8], wanted: &[String]) -> Result<ImportedM
                     prim.mode()
                 )));
             }
+            // glTF: every primitive of a mesh has the same number of morph targets (the mesh's
+            // weights drive them all); the cloth's frames are appended after them.
+            let (first_targets, these) = (
+                mesh.primitives()
+                    .next()
+                    .map_or(0, |q| q.morph_targets().len()),
+                prim.morph_targets().len(),
+            );
+            if these != first_targets {
+                return Err(fail(format!(
+                    "{here}: has {these} morph targets, but the mesh's first primitive has {first_targets} (glTF requires the same number in every primitive of a mesh)"
+                )));
+            }
             let reader = prim.reader(|b| Some(&buffers[b.index()][..]));
             let base = positions.len() as u32;
             primitives.push((faces.len(), base, here.clone()));

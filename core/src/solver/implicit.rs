@@ -623,3 +623,79 @@ impl Solver for ImplicitEuler {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::forces;
+    use crate::material::{Material, Membrane};
+    use crate::mesh::grid;
+    use crate::model::{BendingModel, ClothModel};
+
+    /// The matrix the implicit solver assembles is the exact stiffness K = −∂f/∂x where its
+    /// dropped terms vanish: a 5 × 5 grid bent into a quarter cylinder (its hinges have rest
+    /// angles), at 1.01 × its rest positions. A uniform scale keeps every angle (each hinge's
+    /// moment is zero, so Gauss–Newton's g gᵀ is the whole hinge and plate Hessian), stretches
+    /// every yarn (the transverse parts are live) and keeps the yarns orthogonal (no shear
+    /// force). K v is compared with central differences of the force along v, and the right
+    /// side with the force. Fails if a Hessian block drops a term (the transverse parts, a
+    /// hinge's or a plate's k g gᵀ), has a wrong gradient or stiffness, or lands in the wrong slot.
+    #[test]
+    fn assembled_stiffness_is_minus_the_force_derivative() {
+        let mut mesh = grid(0.4, 5, 0.0);
+        let r = 0.4 / std::f64::consts::FRAC_PI_2;
+        for p in &mut mesh.positions {
+            let a = (p.x + 0.2) / r;
+            *p = Vec3::new(r * a.sin(), r * (1.0 - a.cos()), p.z);
+        }
+        for membrane in [Membrane::EdgeSprings, Membrane::Triangles] {
+            for bending in [BendingModel::Hinges, BendingModel::ShapeOperator] {
+                let material = Material {
+                    membrane,
+                    bending_hysteresis: 0.0,
+                    ..Material::cotton()
+                };
+                let m = ClothModel::new(&mesh, &material, &[], bending).unwrap();
+                let n = m.particle_count();
+                let x: Vec<Vec3> = m.rest_positions.iter().map(|p| p * 1.01).collect();
+                let zero = vec![Vec3::zeros(); n];
+                let mut solver = ImplicitEuler::new(&m, 1e-3, 100, 1, 1e-3);
+                solver.assemble(&m, &x, &zero, &zero, 0.0, 1.0, 1.0, &Vec3::zeros());
+                let dir: Vec<Vec3> = (0..n)
+                    .map(|i| {
+                        let t = i as f64;
+                        Vec3::new((1.3 * t).sin(), (0.7 * t).cos(), (2.1 * t + 0.4).sin())
+                    })
+                    .collect();
+                let mut av = vec![Vec3::zeros(); n];
+                crate::sparse::multiply(&solver.pattern, &solver.values, &dir, &mut av);
+                let kv: Vec<Vec3> = (0..n).map(|i| av[i] - dir[i] * m.lumped_mass[i]).collect();
+                let force_at = |step: f64| {
+                    let y: Vec<Vec3> = x.iter().zip(&dir).map(|(x, d)| x + d * step).collect();
+                    let mut f = vec![Vec3::zeros(); n];
+                    forces::elastic(&m, &y, &zero, &mut f);
+                    f
+                };
+                let eps = 1e-7;
+                let (fp, fm) = (force_at(eps), force_at(-eps));
+                let largest = kv.iter().map(|v| v.norm()).fold(0.0, f64::max);
+                let worst = (0..n)
+                    .map(|i| (kv[i] + (fp[i] - fm[i]) / (2.0 * eps)).norm())
+                    .fold(0.0, f64::max);
+                assert!(
+                    worst < 1e-5 * largest,
+                    "{membrane:?}, {bending:?}: K v is {worst:.3e} from −∂f/∂x v (|K v| up to {largest:.3e})"
+                );
+                let f = force_at(0.0);
+                let off = (0..n)
+                    .map(|i| (solver.rhs[i] - f[i]).norm())
+                    .fold(0.0, f64::max);
+                let fmax = f.iter().map(|v| v.norm()).fold(0.0, f64::max);
+                assert!(
+                    off < 1e-9 * fmax,
+                    "{membrane:?}, {bending:?}: right side {off:.3e} from the force"
+                );
+            }
+        }
+    }
+}
