@@ -229,7 +229,25 @@ fn describe_cache(path: &Path, fps: f64) -> Result<String> {
 }
 
 fn describe_mesh(path: &Path) -> Result<String> {
-    let m = weft_importers::load(path)?;
+    // Read as a collider (any triangles), then say whether it could be a cloth and why not.
+    let m = weft_importers::load_nodes_as(path, &[], weft_importers::Role::Collider)?;
+    let t = m.mesh.topology();
+    let cloth = if m.dropped_triangles > 0 {
+        Err(format!("{} degenerate triangle(s)", m.dropped_triangles))
+    } else {
+        m.mesh.check().map_err(|e| e.to_string())
+    };
+    let surface = format!(
+        "{} piece(s), {} open edge(s), {} non-manifold edge(s), {} degenerate triangle(s); {}",
+        t.pieces,
+        t.boundary_edges,
+        t.non_manifold_edges,
+        m.dropped_triangles,
+        match cloth {
+            Ok(()) => "can be a cloth or a collider".to_string(),
+            Err(why) => format!("a collider only, not a cloth ({why})"),
+        }
+    );
     let (lo, hi) = m.mesh.bounds();
     let groups: Vec<String> = m
         .mesh
@@ -238,7 +256,7 @@ fn describe_mesh(path: &Path) -> Result<String> {
         .map(|(name, v)| format!("{name} ({})", v.len()))
         .collect();
     Ok(format!(
-        "{}: mesh, {} vertices in the file, {} particles after welding, {} triangles, bounds {:?} to {:?}, groups: {}",
+        "{}: mesh, {} vertices in the file, {} particles after welding, {} triangles, bounds {:?} to {:?}, groups: {}; {surface}",
         path.display(),
         m.file_to_sim.len(),
         m.mesh.positions.len(),

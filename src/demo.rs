@@ -30,6 +30,7 @@ fn imported(mesh: TriMesh, group: &str) -> ImportedMesh {
         mesh,
         obj_layout: layout,
         gltf_layout: None,
+        dropped_triangles: 0,
     }
 }
 

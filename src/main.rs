@@ -368,10 +368,13 @@ fn bake_command(a: BakeArgs) -> Result<()> {
         (None, None) => unreachable!("clap requires a scene or --demo"),
     };
     a.solver.apply(&mut loaded.scene)?;
-    for c in &loaded.cloths {
-        if let Some(w) = &c.coarse {
-            eprintln!("warning: {w}");
-        }
+    for w in loaded
+        .cloths
+        .iter()
+        .filter_map(|c| c.coarse.as_ref())
+        .chain(&loaded.warnings)
+    {
+        eprintln!("warning: {w}");
     }
     if let Some(f) = a.frames {
         loaded.scene.frames = f;

@@ -416,6 +416,12 @@ impl BodySpec {
 
 impl ColliderSpec {
     pub fn build(&self) -> Result<Collider> {
+        self.build_noting(&mut Vec::new())
+    }
+
+    /// `build`, adding what the user should hear about to `warnings` (a mesh's dropped
+    /// degenerate triangles, its open or non-manifold edges).
+    pub fn build_noting(&self, warnings: &mut Vec<String>) -> Result<Collider> {
         let name = &self.name;
         let v = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
         let length = |key: &str, x: Option<f64>| -> Result<f64> {
@@ -447,8 +453,16 @@ impl ColliderSpec {
             "capsule" => ColliderShape::Capsule { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
             "mesh" => {
                 let path = self.mesh.as_ref().ok_or_else(|| anyhow::anyhow!("collider `{name}`: a mesh collider needs `mesh = \"FILE\"` (OBJ, glTF or GLB)"))?;
-                let m = weft_importers::load_nodes(path, &self.nodes)
+                // Any triangles will do for a collider (open, non-manifold, in pieces).
+                let m = weft_importers::load_nodes_as(path, &self.nodes, weft_importers::Role::Collider)
                     .with_context(|| format!("collider `{name}`"))?;
+                if m.dropped_triangles > 0 {
+                    warnings.push(format!("collider `{name}`: {} dropped {} degenerate triangle(s) (no area)", path.display(), m.dropped_triangles));
+                }
+                let t = m.mesh.topology();
+                if t.non_manifold_edges > 0 || t.boundary_edges > 0 {
+                    warnings.push(format!("collider `{name}`: {} is not a closed surface ({} open and {} non-manifold edges, {} piece(s)): it collides as a two-sided surface, with no inside to push a deep particle out of", path.display(), t.boundary_edges, t.non_manifold_edges, t.pieces));
+                }
                 ColliderShape::Mesh { vertices: m.mesh.positions, triangles: m.mesh.triangles }
             }
             other => bail!("collider `{name}`: unknown shape `{other}` (known: plane, box, sphere, cylinder, capsule, mesh)"),
@@ -504,6 +518,8 @@ pub struct LoadedScene {
     pub scene: Scene,
     pub cloths: Vec<LoadedCloth>,
     pub colliders: Vec<Collider>,
+    /// What the user should hear about the colliders (printed as warnings by the CLI).
+    pub warnings: Vec<String>,
 }
 
 impl Scene {
@@ -690,10 +706,11 @@ impl Scene {
                 coarse,
             });
         }
+        let mut warnings = Vec::new();
         let colliders = self
             .colliders
             .iter()
-            .map(|c| c.build())
+            .map(|c| c.build_noting(&mut warnings))
             .collect::<Result<Vec<_>>>()?;
         let bodies = self
             .bodies
@@ -705,6 +722,7 @@ impl Scene {
             scene: self,
             cloths,
             colliders,
+            warnings,
         })
     }
 }

@@ -397,3 +397,71 @@ fn tablecloth_is_at_rest_by_frame_100() {
         );
     }
 }
+
+/// Colliders from any mesh (the Suzanne case): an open box (no lid) with a fin on one of its
+/// bottom edges (three triangles on that edge), a duplicated triangle and a degenerate one. It
+/// loads as a collider (the degenerate triangle dropped with a count, the defects reported) and
+/// holds a cloth dropped into it: no vertex below the bottom by more than 0.5 mm, the cloth at
+/// rest on the bottom. `inspect` reports the defects and that it cannot be a cloth.
+#[test]
+fn a_non_manifold_open_collider_mesh_holds_the_cloth() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = "\
+v -0.5 0 -0.5\nv 0.5 0 -0.5\nv 0.5 0 0.5\nv -0.5 0 0.5\n\
+v -0.5 0.2 -0.5\nv 0.5 0.2 -0.5\nv 0.5 0.2 0.5\nv -0.5 0.2 0.5\n\
+v -0.8 0.1 0\nv 0 0 0\nv 0.1 0 0\nv 0.2 0 0\n\
+f 1 4 3 2\n\
+f 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n\
+f 1 9 4\n\
+f 1 4 3\n\
+f 10 11 12\n";
+    std::fs::write(dir.path().join("box.obj"), obj).unwrap();
+    let scene = "frames = 40\n[output]\nformats = [\"pc2\"]\n\
+        [[cloth]]\nname = \"sheet\"\nmesh = \"sheet.obj\"\n\
+        [[collider]]\nname = \"box\"\nshape = \"mesh\"\nmesh = \"box.obj\"\n";
+    std::fs::write(dir.path().join("scene.toml"), scene).unwrap();
+    let sheet = weft_core::mesh::grid(0.6, 12, 0.15);
+    let faces: Vec<Vec<u32>> = sheet.triangles.iter().map(|t| t.to_vec()).collect();
+    let positions: Vec<[f32; 3]> = sheet
+        .positions
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect();
+    weft_exporters::obj::write(&dir.path().join("sheet.obj"), &positions, &faces, "sheet").unwrap();
+    let loaded = weft::scene::Scene::load(&dir.path().join("scene.toml")).unwrap();
+    let warnings = loaded.warnings.join("\n");
+    assert!(
+        warnings.contains("dropped 1 degenerate triangle"),
+        "{warnings}"
+    );
+    assert!(
+        warnings.contains("non-manifold edges") && !warnings.contains(" 0 non-manifold"),
+        "{warnings}"
+    );
+    let out = dir.path().join("out");
+    bake::bake(&loaded, &out, |_, _| {}).unwrap();
+    let pc2 = weft::caches::read(&out.join("sheet.pc2"), 25.0).unwrap();
+    let lowest = pc2
+        .frames
+        .iter()
+        .flatten()
+        .map(|p| p[1])
+        .fold(f32::MAX, f32::min);
+    assert!(lowest > -5e-4, "a vertex went {lowest} m below the bottom");
+    let last = pc2.frames.last().unwrap();
+    let mean = last.iter().map(|p| p[1]).sum::<f32>() / last.len() as f32;
+    assert!(
+        mean < 0.01,
+        "the cloth did not come down onto the bottom (mean height {mean} m)"
+    );
+    let text = weft::caches::describe(&dir.path().join("box.obj"), 25.0).unwrap();
+    assert!(
+        text.contains("non-manifold edge(s)")
+            && !text.contains(" 0 non-manifold")
+            && text.contains("1 degenerate triangle(s)")
+            && text.contains("a collider only, not a cloth"),
+        "{text}"
+    );
+    let text = weft::caches::describe(&dir.path().join("sheet.obj"), 25.0).unwrap();
+    assert!(text.contains("can be a cloth"), "{text}");
+}

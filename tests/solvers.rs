@@ -228,7 +228,10 @@ fn implicit_euler_loses_energy_and_explicit_keeps_it() {
 }
 
 /// The same scene, solver and thread count give the same bits; so do different thread counts
-/// (every parallel reduction runs in a fixed order, VBD colours are independent).
+/// (every parallel reduction runs in a fixed order, VBD colours are independent). The thread
+/// comparison bites for implicit Euler and VBD (4225 particles, past `MIN_PAR_LEN`, so their
+/// loops split; quasi-Newton has its own test); XPBD and explicit Euler have no parallel code,
+/// so for them only the run-to-run comparison says anything.
 #[test]
 fn every_solver_is_deterministic_across_thread_counts() {
     // Big enough (4225 particles) that the parallel paths do split the work.

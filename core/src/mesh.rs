@@ -17,6 +17,17 @@ pub struct TriMesh {
     pub groups: BTreeMap<String, Vec<u32>>,
 }
 
+/// How a mesh's triangles meet (`TriMesh::topology`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Topology {
+    /// Edges of one triangle: the mesh is open there.
+    pub boundary_edges: usize,
+    /// Edges of three or more triangles: not a manifold surface (a collider may be; a cloth not).
+    pub non_manifold_edges: usize,
+    /// Connected pieces.
+    pub pieces: usize,
+}
+
 /// What is wrong with a mesh, naming the element; importers add the file and the file's own numbering.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum MeshIssue {
@@ -105,22 +116,101 @@ impl TriMesh {
                     count,
                 });
             }
-            let [a, b, c] = tri.map(|i| self.positions[i as usize]);
-            let area = 0.5 * (b - a).cross(&(c - a)).norm();
-            let longest = (b - a)
-                .norm_squared()
-                .max((c - b).norm_squared())
-                .max((a - c).norm_squared());
-            if tri[0] == tri[1]
-                || tri[1] == tri[2]
-                || tri[0] == tri[2]
-                || area <= 1e-9 * longest
-                || area == 0.0
-            {
+            if self.is_degenerate(triangle) {
+                let [a, b, c] = tri.map(|i| self.positions[i as usize]);
+                let area = 0.5 * (b - a).cross(&(c - a)).norm();
                 return Err(MeshIssue::Degenerate { triangle, area });
             }
         }
         self.edges().map(|_| ())
+    }
+
+    /// For a collider, which may be any triangle soup (open, non-manifold, in pieces): checks
+    /// what every shape needs (finite positions, indices in range) and drops the degenerate
+    /// triangles, which carry no surface. Returns, for each triangle kept, its index before;
+    /// fails if none is left.
+    pub fn keep_proper_triangles(&mut self) -> Result<Vec<usize>, MeshIssue> {
+        for (vertex, p) in self.positions.iter().enumerate() {
+            if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+                return Err(MeshIssue::NonFinite {
+                    vertex,
+                    x: p.x,
+                    y: p.y,
+                    z: p.z,
+                });
+            }
+        }
+        let count = self.positions.len();
+        let mut kept = Vec::with_capacity(self.triangles.len());
+        for (triangle, tri) in self.triangles.iter().enumerate() {
+            if let Some(&index) = tri.iter().find(|&&i| i as usize >= count) {
+                return Err(MeshIssue::IndexOutOfRange {
+                    triangle,
+                    index,
+                    count,
+                });
+            }
+            if !self.is_degenerate(triangle) {
+                kept.push(triangle);
+            }
+        }
+        self.triangles = kept.iter().map(|&t| self.triangles[t]).collect();
+        if self.triangles.is_empty() {
+            return Err(MeshIssue::Empty);
+        }
+        Ok(kept)
+    }
+
+    /// Whether triangle `t` has a repeated corner or an area tiny against its longest edge
+    /// squared (indices must be in range).
+    fn is_degenerate(&self, t: usize) -> bool {
+        let tri = self.triangles[t];
+        let [a, b, c] = tri.map(|i| self.positions[i as usize]);
+        let area = 0.5 * (b - a).cross(&(c - a)).norm();
+        let longest = (b - a)
+            .norm_squared()
+            .max((c - b).norm_squared())
+            .max((a - c).norm_squared());
+        tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] || area <= 1e-9 * longest
+    }
+
+    /// How the triangles meet: edges with one triangle (open boundary), edges with three or
+    /// more (non-manifold), and the connected pieces.
+    pub fn topology(&self) -> Topology {
+        let mut count: HashMap<(u32, u32), u32> = HashMap::with_capacity(self.triangles.len() * 2);
+        for tri in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                *count.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        // Pieces: union-find over the triangles' vertices.
+        let mut parent: Vec<u32> = (0..self.positions.len() as u32).collect();
+        fn root(parent: &mut [u32], mut i: u32) -> u32 {
+            while parent[i as usize] != i {
+                parent[i as usize] = parent[parent[i as usize] as usize];
+                i = parent[i as usize];
+            }
+            i
+        }
+        for tri in &self.triangles {
+            for k in 1..3 {
+                let (a, b) = (root(&mut parent, tri[0]), root(&mut parent, tri[k]));
+                parent[a.max(b) as usize] = a.min(b);
+            }
+        }
+        let mut roots: Vec<u32> = self
+            .triangles
+            .iter()
+            .map(|t| root(&mut parent, t[0]))
+            .collect();
+        roots.sort_unstable();
+        roots.dedup();
+        Topology {
+            boundary_edges: count.values().filter(|&&c| c == 1).count(),
+            non_manifold_edges: count.values().filter(|&&c| c > 2).count(),
+            pieces: roots.len(),
+        }
     }
 
     /// The unique edges, in order of first appearance; fails on an edge with three or more triangles.

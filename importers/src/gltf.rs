@@ -13,7 +13,7 @@ use base64::Engine;
 use gltf::mesh::Mode;
 use nalgebra::{Matrix4, Point3};
 
-use crate::{weld, GltfLayout, GltfPart, ImportError, ImportedMesh};
+use crate::{check_for, weld, GltfLayout, GltfPart, ImportError, ImportedMesh, Role};
 
 /// Where in the file a primitive is, for messages.
 fn primitive_name(mesh: &gltf::Mesh, p: usize) -> String {
@@ -30,18 +30,32 @@ pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
 /// Reads only the mesh nodes named in `nodes` (by node or mesh name; all if empty): the cloth
 /// of a scene that also holds a table, a character, a camera.
 pub fn load_nodes(path: &Path, nodes: &[String]) -> Result<ImportedMesh, ImportError> {
+    load_nodes_as(path, nodes, Role::Cloth)
+}
+
+/// `load_nodes` for `role` (a collider may be any triangles).
+pub fn load_nodes_as(
+    path: &Path,
+    nodes: &[String],
+    role: Role,
+) -> Result<ImportedMesh, ImportError> {
     let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    parse_nodes(path, &bytes, nodes)
+    parse_nodes(path, &bytes, nodes, role)
 }
 
 pub fn parse(path: &Path, bytes: &[u8]) -> Result<ImportedMesh, ImportError> {
-    parse_nodes(path, bytes, &[])
+    parse_nodes(path, bytes, &[], Role::Cloth)
 }
 
-fn parse_nodes(path: &Path, bytes: &[u8], wanted: &[String]) -> Result<ImportedMesh, ImportError> {
+fn parse_nodes(
+    path: &Path,
+    bytes: &[u8],
+    wanted: &[String],
+    role: Role,
+) -> Result<ImportedMesh, ImportError> {
     let fail = |message: String| ImportError::Gltf {
         path: path.to_path_buf(),
         message,
@@ -173,7 +187,7 @@ fn parse_nodes(path: &Path, bytes: &[u8], wanted: &[String]) -> Result<ImportedM
         source: path.to_path_buf(),
         parts,
     });
-    imported.mesh.check().map_err(|issue| {
+    check_for(&mut imported, role).map_err(|issue| {
         let at = |face: usize| {
             let p = primitives.partition_point(|q| q.0 <= face) - 1;
             format!("{}, triangle {}", primitives[p].2, face - primitives[p].0)

@@ -24,6 +24,33 @@ pub struct ImportedMesh {
     /// For a glTF, where each primitive's vertices came from, so the cache can be written back
     /// into the user's own file.
     pub gltf_layout: Option<GltfLayout>,
+    /// Degenerate triangles dropped (a collider's; a cloth's are refused).
+    pub dropped_triangles: usize,
+}
+
+/// What a mesh is read for: the checks differ.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Role {
+    /// A cloth: a manifold surface (every edge in one or two triangles), no degenerate triangle.
+    #[default]
+    Cloth,
+    /// A collider: any triangles (open, non-manifold, self-intersecting, in pieces), its
+    /// degenerate triangles dropped.
+    Collider,
+}
+
+/// Checks `imported` for `role`; a collider's degenerate triangles are dropped (and counted).
+pub(crate) fn check_for(imported: &mut ImportedMesh, role: Role) -> Result<(), MeshIssue> {
+    match role {
+        Role::Cloth => imported.mesh.check(),
+        Role::Collider => {
+            let before = imported.mesh.triangles.len();
+            let kept = imported.mesh.keep_proper_triangles()?;
+            imported.triangle_face = kept.iter().map(|&t| imported.triangle_face[t]).collect();
+            imported.dropped_triangles = before - kept.len();
+            Ok(())
+        }
+    }
 }
 
 /// The glTF a mesh was read from and, per primitive read, its place in that file.
@@ -91,13 +118,22 @@ pub enum ImportError {
     Unsupported { path: PathBuf },
 }
 
-/// Reads a mesh, choosing the reader by extension.
+/// Reads a cloth mesh, choosing the reader by extension.
 pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
     load_nodes(path, &[])
 }
 
-/// Reads a mesh; from a glTF, only the mesh nodes named in `nodes` (all if empty).
+/// Reads a cloth mesh; from a glTF, only the mesh nodes named in `nodes` (all if empty).
 pub fn load_nodes(path: &Path, nodes: &[String]) -> Result<ImportedMesh, ImportError> {
+    load_nodes_as(path, nodes, Role::Cloth)
+}
+
+/// Reads a mesh for `role`; from a glTF, only the mesh nodes named in `nodes` (all if empty).
+pub fn load_nodes_as(
+    path: &Path,
+    nodes: &[String],
+    role: Role,
+) -> Result<ImportedMesh, ImportError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -114,8 +150,8 @@ pub fn load_nodes(path: &Path, nodes: &[String]) -> Result<ImportedMesh, ImportE
         .map(|e| e.to_ascii_lowercase())
         .as_deref()
     {
-        Some("obj") => obj::load(path),
-        Some("gltf") | Some("glb") => gltf::load_nodes(path, nodes),
+        Some("obj") => obj::load_as(path, role),
+        Some("gltf") | Some("glb") => gltf::load_nodes_as(path, nodes, role),
         _ => Err(ImportError::Unsupported {
             path: path.to_path_buf(),
         }),
@@ -178,5 +214,6 @@ pub(crate) fn weld(
         triangle_face,
         obj_layout: None,
         gltf_layout: None,
+        dropped_triangles: 0,
     }
 }

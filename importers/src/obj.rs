@@ -8,17 +8,27 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::{weld, ImportError, ImportedMesh, ObjLayout};
+use crate::{check_for, weld, ImportError, ImportedMesh, ObjLayout, Role};
 
+/// Reads a cloth mesh.
 pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
+    load_as(path, Role::Cloth)
+}
+
+pub fn load_as(path: &Path, role: Role) -> Result<ImportedMesh, ImportError> {
     let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    parse(path, &text)
+    parse_as(path, &text, role)
 }
 
+/// Parses a cloth mesh.
 pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
+    parse_as(path, text, Role::Cloth)
+}
+
+pub fn parse_as(path: &Path, text: &str, role: Role) -> Result<ImportedMesh, ImportError> {
     let syntax = |line: usize, message: String| ImportError::Syntax {
         path: path.to_path_buf(),
         line,
@@ -145,24 +155,21 @@ pub fn parse(path: &Path, text: &str) -> Result<ImportedMesh, ImportError> {
     let mut imported = weld(&positions, uvs, faces, groups);
     layout.texcoords = texcoords;
     imported.obj_layout = Some(layout);
-    imported
-        .mesh
-        .check()
-        .map_err(|issue| match issue.triangle() {
-            Some(t) => {
-                let face = imported.triangle_face[t] as usize;
-                ImportError::Face {
-                    path: path.to_path_buf(),
-                    face: face + 1,
-                    line: face_line[face],
-                    issue,
-                }
-            }
-            None => ImportError::Mesh {
+    check_for(&mut imported, role).map_err(|issue| match issue.triangle() {
+        Some(t) => {
+            let face = imported.triangle_face[t] as usize;
+            ImportError::Face {
                 path: path.to_path_buf(),
+                face: face + 1,
+                line: face_line[face],
                 issue,
-            },
-        })?;
+            }
+        }
+        None => ImportError::Mesh {
+            path: path.to_path_buf(),
+            issue,
+        },
+    })?;
     Ok(imported)
 }
 

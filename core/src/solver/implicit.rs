@@ -633,7 +633,7 @@ mod tests {
     use crate::model::{BendingModel, ClothModel};
 
     /// The matrix the implicit solver assembles is the exact stiffness K = −∂f/∂x where its
-    /// dropped terms vanish: a 5 × 5 grid bent into a quarter cylinder (its hinges have rest
+    /// dropped terms vanish (for plates, a majorant of it, see below): a 5 × 5 grid bent into a quarter cylinder (its hinges have rest
     /// angles), at 1.01 × its rest positions. A uniform scale keeps every angle (each hinge's
     /// moment is zero, so Gauss–Newton's g gᵀ is the whole hinge and plate Hessian), stretches
     /// every yarn (the transverse parts are live) and keeps the yarns orthogonal (no shear
@@ -648,12 +648,23 @@ mod tests {
             let a = (p.x + 0.2) / r;
             *p = Vec3::new(r * a.sin(), r * (1.0 - a.cos()), p.z);
         }
-        for membrane in [Membrane::EdgeSprings, Membrane::Triangles] {
+        // Cotton, and a card-like plate (stiff in bending, soft in stretch) where the hinges'
+        // and plates' blocks carry the normal stiffness rather than vanish beside the yarns'.
+        let plate = Material {
+            bending: 0.5,
+            stretch: 50.0,
+            shear: 20.0,
+            ..Material::cotton()
+        };
+        for (membrane, base) in [Membrane::EdgeSprings, Membrane::Triangles]
+            .into_iter()
+            .flat_map(|m| [(m, Material::cotton()), (m, plate.clone())])
+        {
             for bending in [BendingModel::Hinges, BendingModel::ShapeOperator] {
                 let material = Material {
                     membrane,
                     bending_hysteresis: 0.0,
-                    ..Material::cotton()
+                    ..base.clone()
                 };
                 let m = ClothModel::new(&mesh, &material, &[], bending).unwrap();
                 let n = m.particle_count();
@@ -678,14 +689,25 @@ mod tests {
                 };
                 let eps = 1e-7;
                 let (fp, fm) = (force_at(eps), force_at(-eps));
-                let largest = kv.iter().map(|v| v.norm()).fold(0.0, f64::max);
-                let worst = (0..n)
-                    .map(|i| (kv[i] + (fp[i] - fm[i]) / (2.0 * eps)).norm())
-                    .fold(0.0, f64::max);
-                assert!(
-                    worst < 1e-5 * largest,
-                    "{membrane:?}, {bending:?}: K v is {worst:.3e} from −∂f/∂x v (|K v| up to {largest:.3e})"
-                );
+                let hv: Vec<Vec3> = (0..n).map(|i| -(fp[i] - fm[i]) / (2.0 * eps)).collect();
+                let plates = bending == BendingModel::ShapeOperator && base.bending > 0.1;
+                if plates {
+                    // A plate couples its three hinges; the solver gives each hinge the plate's
+                    // row sum |M_ej| (Gershgorin), a per-hinge majorant of the plate's Hessian
+                    // that keeps the matrix's pattern and PSD: vᵀ K v ≥ vᵀ H v, not equality.
+                    let (vkv, vhv) = (crate::sparse::dot(&dir, &kv), crate::sparse::dot(&dir, &hv));
+                    assert!(
+                        vkv >= vhv * (1.0 - 1e-6) && vhv > 0.0,
+                        "{membrane:?}, plates: vᵀKv = {vkv:.4e} below vᵀHv = {vhv:.4e}"
+                    );
+                } else {
+                    let largest = kv.iter().map(|v| v.norm()).fold(0.0, f64::max);
+                    let worst = (0..n).map(|i| (kv[i] - hv[i]).norm()).fold(0.0, f64::max);
+                    assert!(
+                        worst < 1e-5 * largest,
+                        "{membrane:?}, {bending:?}: K v is {worst:.3e} from −∂f/∂x v (|K v| up to {largest:.3e})"
+                    );
+                }
                 let f = force_at(0.0);
                 let off = (0..n)
                     .map(|i| (solver.rhs[i] - f[i]).norm())
