@@ -227,10 +227,212 @@ pub struct BakeReport {
     pub final_max_speed: f64,
 }
 
+/// One cache of one cloth, written frame by frame (frame 0 is the rest pose).
+enum Sink {
+    Pc2(Pc2Writer),
+    Mdd(MddWriter),
+    Mcc(MayaCacheWriter),
+    Usd(UsdWriter),
+    /// An OBJ per frame, each written whole: under `NAME_obj/` (textured) and/or `NAME_obj_plain/`.
+    Obj {
+        textured: bool,
+        plain: bool,
+    },
+    /// glTF needs every frame before it can be written (its JSON sizes the targets): the frames
+    /// in the glTF's own space.
+    Gltf(Vec<Vec<[f32; 3]>>),
+}
+
+/// What the sinks need at the end: the frame times and the bodies' tracks.
+struct Ending<'a> {
+    times: &'a [f32],
+    placed: &'a [weft_exporters::BodyTrack],
+    raw: &'a [weft_exporters::BodyTrack],
+}
+
+impl Sink {
+    /// The sinks the scene's output asks for, for cloth `c`; their files go to `files`.
+    fn open(
+        loaded: &LoadedScene,
+        c: &crate::scene::LoadedCloth,
+        out: &Path,
+        files: &mut Vec<PathBuf>,
+    ) -> Result<Vec<Sink>> {
+        let scene = &loaded.scene;
+        let (output, vertices) = (&scene.output, c.imported.file_to_sim.len());
+        let want = |name: &str| output.formats.iter().any(|f| f == name);
+        let mut sinks = Vec::new();
+        if want("pc2") {
+            let path = out.join(format!("{}.pc2", c.name));
+            sinks.push(Sink::Pc2(Pc2Writer::create(&path, vertices, 0.0, 1.0)?));
+            files.push(path);
+        }
+        if want("mdd") {
+            let path = out.join(format!("{}.mdd", c.name));
+            sinks.push(Sink::Mdd(MddWriter::create(&path, vertices)?));
+            files.push(path);
+        }
+        if want("mcc") {
+            let path = out.join(format!("{}.xml", c.name));
+            let w =
+                MayaCacheWriter::create(&path, &c.name, vertices, scene.fps, 0, scene.frames + 1)?;
+            files.push(path);
+            files.push(w.data_path().to_path_buf());
+            sinks.push(Sink::Mcc(w));
+        }
+        if want("usd") {
+            let path = out.join(format!("{}.usda", c.name));
+            let faces = &c.imported.file_faces;
+            let mut w = UsdWriter::create(
+                &path,
+                &c.name,
+                vertices,
+                faces,
+                scene.fps,
+                0,
+                scene.frames,
+                &output.up,
+                1.0 / output.scale,
+            )?;
+            if let Some(l) = &c.imported.obj_layout {
+                w.texture_coordinates(&l.texcoords, &l.face_texcoords);
+            }
+            w.with_normals(faces, &c.imported.file_to_sim)?;
+            sinks.push(Sink::Usd(w));
+            files.push(path);
+        }
+        if want("gltf") {
+            sinks.push(Sink::Gltf(Vec::new()));
+            files.push(out.join(format!("{}.glb", c.name)));
+        }
+        let (textured, plain) = (want("obj"), want("obj-plain"));
+        for (wanted, dir) in [(textured, "obj"), (plain, "obj_plain")] {
+            if wanted {
+                let dir = out.join(format!("{}_{dir}", c.name));
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+                files.push(dir);
+            }
+        }
+        if textured || plain {
+            sinks.push(Sink::Obj { textured, plain });
+        }
+        Ok(sinks)
+    }
+
+    /// Frame `frame` at `time` s: `written` as the files store it, `x` as simulated.
+    #[allow(clippy::too_many_arguments)]
+    fn frame(
+        &mut self,
+        loaded: &LoadedScene,
+        c: &crate::scene::LoadedCloth,
+        out: &Path,
+        frame: usize,
+        time: f32,
+        written: &[[f32; 3]],
+        x: &[Vec3],
+    ) -> Result<()> {
+        match self {
+            Sink::Pc2(w) => w.write_frame(written)?,
+            Sink::Mdd(w) => w.write_frame(time, written)?,
+            Sink::Mcc(w) => w.write_frame(written)?,
+            Sink::Usd(w) => w.write_frame(frame, written)?,
+            Sink::Obj { textured, plain } => {
+                write_obj_frames(out, c, written, frame, *textured, *plain)?
+            }
+            Sink::Gltf(frames) => frames.push(gltf_positions(loaded, c, x)),
+        }
+        Ok(())
+    }
+
+    /// Completes the cache and renames it into place.
+    fn finish(
+        self,
+        loaded: &LoadedScene,
+        c: &crate::scene::LoadedCloth,
+        out: &Path,
+        end: &Ending,
+    ) -> Result<()> {
+        match self {
+            Sink::Pc2(w) => w.finish()?,
+            Sink::Mdd(w) => w.finish()?,
+            Sink::Mcc(w) => w.finish()?,
+            Sink::Usd(w) => w.finish()?,
+            Sink::Obj { .. } => {}
+            Sink::Gltf(frames) => {
+                let path = out.join(format!("{}.glb", c.name));
+                let imported = &c.imported;
+                let times = &end.times[..frames.len()];
+                match &imported.gltf_layout {
+                    Some(layout) => weft_exporters::gltf::write_into(
+                        &path,
+                        layout,
+                        &imported.file_to_sim,
+                        &imported.file_faces,
+                        times,
+                        &frames,
+                        end.raw,
+                        loaded.scene.output.matrix(),
+                    )?,
+                    None => {
+                        let uvs = imported.obj_layout.as_ref().and_then(|l| {
+                            vertex_texcoords(l, imported.file_to_sim.len(), &imported.file_faces)
+                        });
+                        let mesh = weft_exporters::gltf::NewMesh {
+                            name: &c.name,
+                            faces: &imported.file_faces,
+                            weld: Some(&imported.file_to_sim),
+                            uvs: uvs.as_deref(),
+                        };
+                        weft_exporters::gltf::write(&path, &mesh, times, &frames, end.placed)?
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Gives the cache up after a write error: no temporary file stays, nothing half-written
+    /// appears under its name (OBJ frames already written are whole files and stay).
+    fn abandon(self) {
+        match self {
+            Sink::Pc2(w) => w.abandon(),
+            Sink::Mdd(w) => w.abandon(),
+            Sink::Mcc(w) => w.abandon(),
+            Sink::Usd(w) => w.abandon(),
+            Sink::Obj { .. } | Sink::Gltf(_) => {}
+        }
+    }
+}
+
+/// Writes frame `frame` of every cloth to its sinks. A sink whose write fails is abandoned and
+/// the error returned; the others keep what they hold.
+fn write_frame(
+    loaded: &LoadedScene,
+    sinks: &mut [Vec<Sink>],
+    positions: &[&[Vec3]],
+    out: &Path,
+    frame: usize,
+    time: f32,
+) -> Result<()> {
+    for ((c, cloth_sinks), x) in loaded.cloths.iter().zip(sinks).zip(positions) {
+        let written = as_written(loaded, x, &c.imported.file_to_sim);
+        for k in 0..cloth_sinks.len() {
+            if let Err(e) = cloth_sinks[k].frame(loaded, c, out, frame, time, &written, x) {
+                cloth_sinks.remove(k).abandon();
+                return Err(e);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Simulates the scene and writes, per cloth, the rest mesh (`NAME_rest.obj`), and the caches the
-/// scene's output asks for (`NAME.pc2`, `NAME.mdd`, `NAME.usda`: frame 0 = rest, then one
-/// sample per frame; an OBJ per frame under `NAME_obj/`). On instability the frames already simulated stay valid on disk.
-/// `on_frame(frame, stats)` is called after each frame (1..=frames) is written.
+/// scene's output asks for (`NAME.pc2`, `NAME.mdd`, `NAME.xml` + `.mcc`, `NAME.usda`, `NAME.glb`,
+/// OBJ frames: frame 0 = rest, then one sample per frame). `on_frame(frame, stats)` is called
+/// after each frame (1..=frames) is written. When the simulation goes unstable or a write fails
+/// the bake stops there: every other cache is completed with the frames it holds (valid files),
+/// the one that failed leaves nothing behind, and the error says which frames are kept.
 pub fn bake(
     loaded: &LoadedScene,
     out: &Path,
@@ -240,26 +442,9 @@ pub fn bake(
     let mut simulation = std::time::Duration::ZERO;
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
-    let formats = &loaded.scene.output.formats;
-    let want = |name: &str| formats.iter().any(|f| f == name);
-    let (want_pc2, want_mdd, want_mcc, want_obj, want_usd, want_gltf, want_plain) = (
-        want("pc2"),
-        want("mdd"),
-        want("mcc"),
-        want("obj"),
-        want("usd"),
-        want("gltf"),
-        want("obj-plain"),
-    );
-    // glTF needs every frame before it can be written (its JSON sizes the targets).
-    let mut gltf_frames: Vec<Vec<Vec<[f32; 3]>>> = Vec::new();
     let mut files = Vec::new();
-    let mut pc2 = Vec::new();
-    let mut mdd = Vec::new();
-    let mut mcc = Vec::new();
-    let mut usd = Vec::new();
+    let mut sinks = Vec::new();
     for c in &loaded.cloths {
-        let output = &loaded.scene.output;
         let rest = as_written(loaded, &c.model.rest_positions, &c.imported.file_to_sim);
         let path = out.join(format!("{}_rest.obj", c.name));
         obj::write(
@@ -269,70 +454,14 @@ pub fn bake(
             &format!("weft rest mesh of cloth `{}`", c.name),
         )?;
         files.push(path);
-        if want_pc2 {
-            let path = out.join(format!("{}.pc2", c.name));
-            let mut w = Pc2Writer::create(&path, rest.len(), 0.0, 1.0)?;
-            w.write_frame(&rest)?;
-            pc2.push(w);
-            files.push(path);
-        }
-        if want_mdd {
-            let path = out.join(format!("{}.mdd", c.name));
-            let mut w = MddWriter::create(&path, rest.len())?;
-            w.write_frame(0.0, &rest)?;
-            mdd.push(w);
-            files.push(path);
-        }
-        if want_mcc {
-            let path = out.join(format!("{}.xml", c.name));
-            let mut w = MayaCacheWriter::create(
-                &path,
-                &c.name,
-                rest.len(),
-                loaded.scene.fps,
-                0,
-                loaded.scene.frames + 1,
-            )?;
-            w.write_frame(&rest)?;
-            files.push(path);
-            files.push(w.data_path().to_path_buf());
-            mcc.push(w);
-        }
-        if want_usd {
-            let path = out.join(format!("{}.usda", c.name));
-            let mut w = UsdWriter::create(
-                &path,
-                &c.name,
-                rest.len(),
-                &c.imported.file_faces,
-                loaded.scene.fps,
-                0,
-                loaded.scene.frames,
-                &output.up,
-                1.0 / output.scale,
-            )?;
-            if let Some(l) = &c.imported.obj_layout {
-                w.texture_coordinates(&l.texcoords, &l.face_texcoords);
-            }
-            w.with_normals(&c.imported.file_faces, &c.imported.file_to_sim)?;
-            w.write_frame(0, &rest)?;
-            usd.push(w);
-            files.push(path);
-        }
-        if want_gltf {
-            gltf_frames.push(vec![gltf_positions(loaded, c, &c.model.rest_positions)]);
-            files.push(out.join(format!("{}.glb", c.name)));
-        }
-        for (wanted, dir) in [(want_obj, "obj"), (want_plain, "obj_plain")] {
-            if wanted {
-                let dir = out.join(format!("{}_{dir}", c.name));
-                std::fs::create_dir_all(&dir)
-                    .with_context(|| format!("cannot create {}", dir.display()))?;
-                files.push(dir);
-            }
-        }
-        write_obj_frames(out, c, &rest, 0, want_obj, want_plain)?;
+        sinks.push(Sink::open(loaded, c, out, &mut files)?);
     }
+    let rest: Vec<&[Vec3]> = loaded
+        .cloths
+        .iter()
+        .map(|c| &c.model.rest_positions[..])
+        .collect();
+    write_frame(loaded, &mut sinks, &rest, out, 0, 0.0)?;
     let mut world = world(loaded);
     let frames = loaded.scene.frames;
     let dt = 1.0 / loaded.scene.fps;
@@ -369,42 +498,46 @@ pub fn bake(
         if world.bodies.is_some() {
             body_poses.push(poses(&world));
         }
-        for (k, (c, lc)) in world.cloths.iter().zip(&loaded.cloths).enumerate() {
-            let x = as_written(loaded, &c.state.positions, &lc.imported.file_to_sim);
-            if want_pc2 {
-                pc2[k].write_frame(&x)?;
-            }
-            if want_mdd {
-                mdd[k].write_frame((frame as f64 * dt) as f32, &x)?;
-            }
-            if want_mcc {
-                mcc[k].write_frame(&x)?;
-            }
-            if want_usd {
-                usd[k].write_frame(frame, &x)?;
-            }
-            if want_gltf {
-                gltf_frames[k].push(gltf_positions(loaded, lc, &c.state.positions));
-            }
-            write_obj_frames(out, lc, &x, frame, want_obj, want_plain)?;
+        let positions: Vec<&[Vec3]> = world
+            .cloths
+            .iter()
+            .map(|c| &c.state.positions[..])
+            .collect();
+        if let Err(e) = write_frame(
+            loaded,
+            &mut sinks,
+            &positions,
+            out,
+            frame,
+            (frame as f64 * dt) as f32,
+        ) {
+            result = Err(e.context(format!(
+                "writing frame {frame} failed; the other caches are kept with frames 0–{} (the last may hold frame {frame} too)",
+                frame - 1
+            )));
+            break;
         }
         on_frame(frame, &stats);
     }
-    for w in pc2 {
-        w.finish()?;
-    }
-    for w in mdd {
-        w.finish()?;
-    }
-    for w in mcc {
-        w.finish()?;
-    }
-    for w in usd {
-        w.finish()?;
-    }
     let placed = body_tracks(loaded, &body_poses, true);
     let raw = body_tracks(loaded, &body_poses, false);
-    if want_usd && !placed.is_empty() {
+    let times: Vec<f32> = (0..=frames).map(|k| (k as f64 * dt) as f32).collect();
+    let end = Ending {
+        times: &times,
+        placed: &placed,
+        raw: &raw,
+    };
+    // Every cache still open is completed, whatever stopped the bake; the first error is kept.
+    for (c, cloth_sinks) in loaded.cloths.iter().zip(sinks) {
+        for sink in cloth_sinks {
+            if let Err(e) = sink.finish(loaded, c, out, &end) {
+                if result.is_ok() {
+                    result = Err(e);
+                }
+            }
+        }
+    }
+    if loaded.scene.output.formats.iter().any(|f| f == "usd") && !placed.is_empty() {
         let path = out.join("bodies.usda");
         weft_exporters::usd::write_bodies(
             &path,
@@ -414,35 +547,6 @@ pub fn bake(
             1.0 / loaded.scene.output.scale,
         )?;
         files.push(path);
-    }
-    for (frames, c) in gltf_frames.iter().zip(&loaded.cloths) {
-        let times: Vec<f32> = (0..frames.len()).map(|k| (k as f64 * dt) as f32).collect();
-        let path = out.join(format!("{}.glb", c.name));
-        let imported = &c.imported;
-        match &imported.gltf_layout {
-            Some(layout) => weft_exporters::gltf::write_into(
-                &path,
-                layout,
-                &imported.file_to_sim,
-                &imported.file_faces,
-                &times,
-                frames,
-                &raw,
-                loaded.scene.output.matrix(),
-            )?,
-            None => {
-                let uvs = imported.obj_layout.as_ref().and_then(|l| {
-                    vertex_texcoords(l, imported.file_to_sim.len(), &imported.file_faces)
-                });
-                let mesh = weft_exporters::gltf::NewMesh {
-                    name: &c.name,
-                    faces: &imported.file_faces,
-                    weld: Some(&imported.file_to_sim),
-                    uvs: uvs.as_deref(),
-                };
-                weft_exporters::gltf::write(&path, &mesh, &times, frames, &placed)?
-            }
-        }
     }
     if let Some(b) = &world.bodies {
         let path = out.join("bodies.json");

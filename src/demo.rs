@@ -203,6 +203,13 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
     if n == 0 {
         bail!("--subdivisions must be at least 1");
     }
+    let m = n as f64;
+    crate::scene::check_size(
+        &format!("the tablecloth at {n} subdivisions"),
+        (m + 1.0) * (m + 1.0),
+        2.0 * m * m,
+        weft_core::Method::default(),
+    )?;
     let mut s = scene(100, vec![cloth("tablecloth", "cotton", vec![])]);
     let mut top = collider("tabletop", "cylinder");
     top.radius = Some(0.9);
@@ -238,6 +245,22 @@ pub fn scene_and_mesh(name: &str, subdivisions: usize) -> Result<(Scene, Importe
     if subdivisions == 0 {
         bail!("--subdivisions must be at least 1");
     }
+    // Every demo's cloth is a sheet of (a N + 1)(N + 1) particles (a = 1.6 for the hammock,
+    // 1.5 for the flag, 1 else): refused before it is allocated if the machine cannot hold it.
+    let (n, a) = (
+        subdivisions as f64,
+        match name {
+            "hammock" => 1.6,
+            "flag" => 1.5,
+            _ => 1.0,
+        },
+    );
+    crate::scene::check_size(
+        &format!("the `{name}` demo at --subdivisions {subdivisions}"),
+        (a * n + 1.0) * (n + 1.0),
+        2.0 * a * n * n,
+        weft_core::Method::default(),
+    )?;
     match name {
         "tablecloth" => tablecloth(subdivisions),
         "hammock" => hammock(subdivisions),

@@ -512,6 +512,63 @@ pub struct LoadedCloth {
 /// at 3 cm and 5.9 % at 7.5 mm, changing by a point from 1.5 cm on.
 pub const COARSE_EDGES: f64 = 2.0;
 
+/// Memory a simulated particle takes, bytes, by solver (its share of the model, the state and the
+/// solver's matrices). Measured as the peak resident size of `weft bake --demo tablecloth
+/// --subdivisions N --frames 1` over its particles: implicit 5.9 kB at N = 320, quasi-Newton
+/// 7.6 kB at N = 160 (its factor grows faster than the particles), VBD 2.6 kB, XPBD 2.2 kB; with
+/// a margin.
+fn bytes_per_particle(method: weft_core::Method) -> f64 {
+    use weft_core::Method as M;
+    match method {
+        M::Implicit | M::Rapier => 8e3,
+        M::QuasiNewton => 12e3,
+        M::Explicit | M::Xpbd | M::Vbd => 3.5e3,
+    }
+}
+
+/// The memory this machine has available, bytes (Linux's MemAvailable), if it can tell.
+fn available_memory() -> Option<f64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Refuses, before anything is allocated, a simulation of `particles` and `triangles` that
+/// would need more memory than the machine has available; the message gives the estimate.
+pub fn check_size(
+    what: &str,
+    particles: f64,
+    triangles: f64,
+    method: weft_core::Method,
+) -> Result<()> {
+    let need = particles * bytes_per_particle(method);
+    // Beyond what any index type here can count, whatever the memory.
+    let too_many = particles > u32::MAX as f64 / 2.0 || triangles > u32::MAX as f64 / 2.0;
+    match available_memory() {
+        Some(have) if need > have || too_many => bail!(
+            "{what}: {particles:.0} particles and {triangles:.0} triangles would need about {} for the {} solver, and this machine has {} available: use fewer subdivisions or a longer `edge_length`",
+            human_bytes(need),
+            method.name(),
+            human_bytes(have)
+        ),
+        None if too_many => bail!(
+            "{what}: {particles:.0} particles and {triangles:.0} triangles are more than weft can index (about {} of memory for the {} solver): use fewer subdivisions or a longer `edge_length`",
+            human_bytes(need),
+            method.name()
+        ),
+        _ => Ok(()),
+    }
+}
+
+fn human_bytes(b: f64) -> String {
+    match b {
+        b if b >= 1e12 => format!("{:.1} TB", b / 1e12),
+        b if b >= 1e9 => format!("{:.1} GB", b / 1e9),
+        b => format!("{:.0} MB", b / 1e6),
+    }
+}
+
 /// A scene with its meshes read and its models built.
 pub struct LoadedScene {
     pub bodies: Vec<weft_core::BodyDesc>,
@@ -620,6 +677,8 @@ impl Scene {
         }
         let mut cloths = Vec::new();
         let library = self.preset_library()?;
+        // Particles and triangles of the cloths so far (after any split), checked against memory.
+        let mut planned = (0.0f64, 0.0f64);
         for (spec, imported) in self.cloths.iter().zip(meshes) {
             let preset = library
                 .get(&spec.preset)
@@ -664,6 +723,19 @@ impl Scene {
                 pins.extend_from_slice(&particles);
                 attached.push((body, particles));
             }
+            let levels = match spec.edge_length {
+                Some(l) if l.is_finite() && l > 0.0 => imported.mesh.refine_levels(l),
+                _ => 0,
+            };
+            let split = 4f64.powi(levels as i32);
+            planned.0 += imported.mesh.positions.len() as f64 * split;
+            planned.1 += imported.mesh.triangles.len() as f64 * split;
+            check_size(
+                &format!("cloth `{}`", spec.name),
+                planned.0,
+                planned.1,
+                self.solver.method,
+            )?;
             let refined = match spec.edge_length {
                 Some(l) if l.is_finite() && l > 0.0 => {
                     let r = imported.mesh.refine(l);

@@ -473,8 +473,9 @@ fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
 }
 
 /// An injected write error: the PC2's temporary file is /dev/full, so its writes fail as on a
-/// full disk. The bake stops with an error naming the file and the cause (no panic), and no
-/// cache appears under its final name half-written.
+/// full disk. The bake stops with an error naming the file, the cause and the frames kept (no
+/// panic); the PC2 leaves nothing behind (no final file, no temporary one), and the other caches
+/// are completed, valid, with the frames before the failure.
 #[cfg(target_os = "linux")]
 #[test]
 fn a_full_disk_stops_the_bake_naming_the_file_and_the_cause() {
@@ -485,20 +486,31 @@ fn a_full_disk_stops_the_bake_naming_the_file_and_the_cause() {
     std::os::unix::fs::symlink("/dev/full", weft_exporters::temporary_path(&pc2)).unwrap();
     let mut loaded = demo::load("tablecloth", 8).unwrap();
     loaded.scene.frames = 40;
-    loaded.scene.output.formats = vec!["pc2".into(), "usd".into()];
+    loaded.scene.output.formats = vec!["pc2".into(), "usd".into(), "mdd".into()];
     let err = bake::bake(&loaded, &out, |_, _| {})
         .err()
         .expect("the write fails");
     let message = format!("{err:#}");
     assert!(
-        message.contains("tablecloth.pc2") && message.contains("No space left"),
+        message.contains("tablecloth.pc2")
+            && message.contains("No space left")
+            && message.contains("writing frame"),
         "{message}"
     );
     assert!(!pc2.exists(), "no PC2 under its final name");
+    let leftovers: Vec<_> = walk(&out)
+        .into_iter()
+        .filter(|p| p.file_name().unwrap().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    let usd = caches::read(&out.join("tablecloth.usda"), 25.0).unwrap();
+    let mdd = caches::read(&out.join("tablecloth.mdd"), 25.0).unwrap();
     assert!(
-        !out.join("tablecloth.usda").exists(),
-        "no stage under its final name"
+        usd.frames.len() >= 2 && usd.frames.len() < 41,
+        "{} frames",
+        usd.frames.len()
     );
+    assert_eq!(usd, mdd, "the kept caches agree");
 }
 
 /// A cloth made of three primitives on two nodes (one node scaled and moved, one mesh's two

@@ -160,6 +160,21 @@ fn an_unstable_bake_reports_frame_cause_and_remedy() {
     assert_eq!(unstable["cloth"], "tablecloth");
 }
 
+/// The tablecloth demo at `n` subdivisions as a scene file and mesh in `folder`.
+fn write_demo_scene(n: usize, folder: &str) {
+    let n = n.to_string();
+    let out = weft(&[
+        "bake",
+        "--demo",
+        "tablecloth",
+        "--subdivisions",
+        &n,
+        "--write-scene",
+        folder,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
@@ -266,16 +281,7 @@ fn bake_refuses_bad_arguments_by_name() {
 fn write_scene_inspect_and_convert_through_the_binary() {
     let dir = tempfile::tempdir().unwrap();
     let d = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
-    let out = weft(&[
-        "bake",
-        "--demo",
-        "tablecloth",
-        "--subdivisions",
-        "5",
-        "--write-scene",
-        &d("scene"),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    write_demo_scene(5, &d("scene"));
     let scene = d("scene/tablecloth.toml");
     assert!(Path::new(&scene).exists() && Path::new(&d("scene/tablecloth.obj")).exists());
     for (args, folder) in [
@@ -423,5 +429,50 @@ fn chart_and_stability_through_the_binary() {
         &["stability", "--solvers", "magic", "-o", o],
         1,
         &["magic", "explicit"],
+    );
+}
+
+/// A request the machine cannot hold is refused before anything is allocated, with the estimate,
+/// and exit status 1 (it used to abort on a 240 GB allocation): a demo at 100 000 subdivisions,
+/// and a scene whose `edge_length` would split a small mesh twelve times.
+#[test]
+fn oversized_requests_are_refused_with_an_estimate() {
+    refused(
+        &[
+            "bake",
+            "--demo",
+            "tablecloth",
+            "--subdivisions",
+            "100000",
+            "--frames",
+            "1",
+        ],
+        1,
+        &[
+            "particles",
+            "triangles",
+            "available",
+            "--subdivisions 100000",
+        ],
+    );
+    refused(
+        &["bench", "tablecloth", "--subdivisions", "100000"],
+        1,
+        &["particles", "available"],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let d = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    write_demo_scene(8, &d("s"));
+    refused(
+        &[
+            "bake",
+            &d("s/tablecloth.toml"),
+            "--edge-length",
+            "1e-9",
+            "-o",
+            &d("out"),
+        ],
+        1,
+        &["cloth `tablecloth`", "particles", "edge_length"],
     );
 }

@@ -394,12 +394,9 @@ impl TriMesh {
         out
     }
 
-    /// Splits every triangle into four at its edges' midpoints, as often as it takes for the
-    /// median edge to be no longer than `edge_length` (each level halves every edge). The new
-    /// vertices are moved off the midpoints along the normal by the butterfly scheme
-    /// (`butterfly`), which keeps the original vertices and rounds a curved mesh's facets
-    /// instead of leaving its folds at the coarse edges; a flat mesh splits at the midpoints.
-    pub fn refine(&self, edge_length: f64) -> Refinement {
+    /// How many times `refine` splits for `edge_length` (each level: 4× the triangles, about 4×
+    /// the vertices; at most 12), computed before anything is allocated.
+    pub fn refine_levels(&self, edge_length: f64) -> u32 {
         let mut levels = 0;
         let mut median = self.median_edge();
         // A hair of slack, so that 2.4 m / 20 halved twice counts as 3 cm.
@@ -407,6 +404,16 @@ impl TriMesh {
             median *= 0.5;
             levels += 1;
         }
+        levels
+    }
+
+    /// Splits every triangle into four at its edges' midpoints, as often as it takes for the
+    /// median edge to be no longer than `edge_length` (each level halves every edge). The new
+    /// vertices are moved off the midpoints along the normal by the butterfly scheme
+    /// (`butterfly`), which keeps the original vertices and rounds a curved mesh's facets
+    /// instead of leaving its folds at the coarse edges; a flat mesh splits at the midpoints.
+    pub fn refine(&self, edge_length: f64) -> Refinement {
+        let levels = self.refine_levels(edge_length);
         let mut mesh = self.clone();
         let mut parents = Vec::new();
         for _ in 0..levels {

@@ -186,6 +186,13 @@ impl MayaCacheWriter {
     }
 
     /// Sets the end time in the header, renames the data file into place and writes the XML.
+    /// Gives up the cache (after an error elsewhere): its temporary data file is removed,
+    /// nothing appears under its names.
+    pub fn abandon(self) {
+        drop(self.file);
+        let _ = std::fs::remove_file(&self.tmp);
+    }
+
     pub fn finish(self) -> Result<(), ExportError> {
         let end = self.end();
         let MayaCacheWriter {

@@ -41,6 +41,13 @@ impl MddWriter {
         Ok(())
     }
 
+    /// Gives up the file (after an error elsewhere): its temporary body is removed, nothing
+    /// appears under its name.
+    pub fn abandon(self) {
+        drop(self.body);
+        let _ = std::fs::remove_file(&self.body_path);
+    }
+
     /// Writes header, times and positions to a temporary file and renames it into place.
     pub fn finish(self) -> Result<(), ExportError> {
         let MddWriter {

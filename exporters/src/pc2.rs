@@ -55,6 +55,13 @@ impl Pc2Writer {
         Ok(())
     }
 
+    /// Gives up the file (after an error elsewhere): its temporary file is removed, nothing
+    /// appears under its name.
+    pub fn abandon(self) {
+        drop(self.file);
+        let _ = std::fs::remove_file(&self.tmp);
+    }
+
     /// Writes the sample count into the header and renames the file into place.
     pub fn finish(self) -> Result<(), ExportError> {
         let Pc2Writer {

@@ -166,6 +166,17 @@ impl UsdWriter {
         Ok(())
     }
 
+    /// Gives up the stage (after an error elsewhere): its temporary files are removed, nothing
+    /// appears under its name.
+    pub fn abandon(self) {
+        drop(self.file);
+        let _ = std::fs::remove_file(&self.tmp);
+        if let Some(n) = self.normals {
+            drop(n.file);
+            let _ = std::fs::remove_file(&n.path);
+        }
+    }
+
     /// Closes the stage and renames it into place. Its `endTimeCode` becomes the last frame
     /// written: a bake that stopped early (unstable) claims no frame it does not hold.
     pub fn finish(self) -> Result<(), ExportError> {
