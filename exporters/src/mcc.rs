@@ -311,9 +311,20 @@ pub fn read(xml: &Path) -> Result<MayaCache, ExportError> {
     let channel = channel.ok_or_else(|| fail("no channels".into()))?;
     let data_path = xml.with_extension(&format);
     let bytes = std::fs::read(&data_path).map_err(|e| ExportError::io(&data_path, e))?;
-    let fail = |m: String| ExportError::format(&data_path, m);
+    parse_data(&data_path, &bytes, &channel, ticks_per_frame)
+}
+
+/// A Maya cache's data file (`.mcc` or `.mcx`) with its positions channel `channel`, as the
+/// description names them (`data_path` names it in errors).
+pub fn parse_data(
+    data_path: &Path,
+    bytes: &[u8],
+    channel: &str,
+    ticks_per_frame: i64,
+) -> Result<MayaCache, ExportError> {
+    let fail = |m: String| ExportError::format(data_path, m);
     let mut r = Reader {
-        bytes: &bytes,
+        bytes,
         at: 0,
         wide: bytes.starts_with(b"FOR8"),
     };
@@ -375,7 +386,7 @@ pub fn read(xml: &Path) -> Result<MayaCache, ExportError> {
         r.at = end;
     }
     Ok(MayaCache {
-        channel,
+        channel: channel.to_string(),
         vertices: vertices.unwrap_or(0),
         ticks_per_frame,
         ticks,

@@ -94,6 +94,11 @@ pub fn read(path: &Path) -> Result<Mdd, ExportError> {
     File::open(path)
         .and_then(|mut f| f.read_to_end(&mut bytes))
         .map_err(|e| ExportError::io(path, e))?;
+    parse(path, &bytes)
+}
+
+/// An MDD file's bytes (`path` names it in errors).
+pub fn parse(path: &Path, bytes: &[u8]) -> Result<Mdd, ExportError> {
     if bytes.len() < 8 {
         return Err(ExportError::format(
             path,
@@ -102,21 +107,19 @@ pub fn read(path: &Path) -> Result<Mdd, ExportError> {
     }
     let be = |o: usize| i32::from_be_bytes(bytes[o..o + 4].try_into().unwrap());
     let le = |o: usize| i32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
-    let size =
-        |frames: i64, vertices: i64, extra: i64| 8 + frames * 4 + (frames + extra) * vertices * 12;
-    let (frames, vertices) = (be(0) as i64, be(4) as i64);
-    let had_rest_frame = if frames >= 0
-        && vertices >= 0
-        && size(frames, vertices, 0) == bytes.len() as i64
-    {
+    // In i128: the header's counts (up to 2³¹ each) multiply past any 64-bit integer.
+    let size = |frames: i128, vertices: i128, extra: i128| {
+        8 + frames * 4 + (frames + extra) * vertices * 12
+    };
+    let length = bytes.len() as i128;
+    let (frames, vertices) = (be(0) as i128, be(4) as i128);
+    let had_rest_frame = if frames >= 0 && vertices >= 0 && size(frames, vertices, 0) == length {
         false
-    } else if frames >= 0 && vertices >= 0 && size(frames, vertices, 1) == bytes.len() as i64 {
+    } else if frames >= 0 && vertices >= 0 && size(frames, vertices, 1) == length {
         true
     } else {
-        let (f, v) = (le(0) as i64, le(4) as i64);
-        let little = f >= 0
-            && v >= 0
-            && (size(f, v, 0) == bytes.len() as i64 || size(f, v, 1) == bytes.len() as i64);
+        let (f, v) = (le(0) as i128, le(4) as i128);
+        let little = f >= 0 && v >= 0 && (size(f, v, 0) == length || size(f, v, 1) == length);
         return Err(ExportError::format(
             path,
             if little {
@@ -130,7 +133,7 @@ pub fn read(path: &Path) -> Result<Mdd, ExportError> {
     let float = |o: usize| f32::from_be_bytes(bytes[o..o + 4].try_into().unwrap());
     let times = (0..frames).map(|f| float(8 + f * 4)).collect();
     let first = 8 + frames * 4 + if had_rest_frame { vertices * 12 } else { 0 };
-    let frames = decode_frames(&bytes, first, frames, vertices, true);
+    let frames = decode_frames(bytes, first, frames, vertices, true);
     Ok(Mdd {
         vertices,
         times,

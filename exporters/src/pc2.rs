@@ -99,6 +99,11 @@ pub fn read(path: &Path) -> Result<Pc2, ExportError> {
     File::open(path)
         .and_then(|mut f| f.read_to_end(&mut bytes))
         .map_err(|e| ExportError::io(path, e))?;
+    parse(path, &bytes)
+}
+
+/// A PC2 file's bytes (`path` names it in errors).
+pub fn parse(path: &Path, bytes: &[u8]) -> Result<Pc2, ExportError> {
     if bytes.len() < HEADER || &bytes[..12] != MAGIC {
         return Err(ExportError::format(
             path,
@@ -114,15 +119,23 @@ pub fn read(path: &Path) -> Result<Pc2, ExportError> {
             format!("negative vertex ({vertices}) or sample ({samples}) count"),
         ));
     }
+    if vertices == 0 && samples > 0 {
+        // Nothing bounds the sample count by the file's length then.
+        return Err(ExportError::format(
+            path,
+            format!("{samples} samples of 0 vertices: not a cache"),
+        ));
+    }
     let (vertices, samples) = (vertices as usize, samples as usize);
-    let need = HEADER + vertices * samples * 12;
-    if bytes.len() != need {
+    // In u128: the header's counts (up to 2³¹ each) multiply past any 64-bit integer.
+    let need = HEADER as u128 + vertices as u128 * samples as u128 * 12;
+    if bytes.len() as u128 != need {
         return Err(ExportError::format(
             path,
             format!("{} bytes, but {vertices} vertices × {samples} samples need {need} (truncated or wrong endianness?)", bytes.len()),
         ));
     }
-    let frames = decode_frames(&bytes, HEADER, samples, vertices, false);
+    let frames = decode_frames(bytes, HEADER, samples, vertices, false);
     Ok(Pc2 {
         vertices,
         start: float(20),

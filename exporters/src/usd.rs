@@ -230,6 +230,11 @@ impl UsdWriter {
 /// trips; real USD readers are checked in CI): (time code, points) per sample.
 pub fn read_points(path: &Path) -> Result<Vec<(usize, Vec<[f32; 3]>)>, ExportError> {
     let text = std::fs::read_to_string(path).map_err(|e| ExportError::io(path, e))?;
+    parse_points(path, &text)
+}
+
+/// `read_points` on a stage's text (`path` names it in errors).
+pub fn parse_points(path: &Path, text: &str) -> Result<Vec<(usize, Vec<[f32; 3]>)>, ExportError> {
     let start = text
         .find("points.timeSamples = {")
         .ok_or_else(|| ExportError::format(path, "no time-sampled points"))?;

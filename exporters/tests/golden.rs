@@ -87,3 +87,28 @@ fn the_mdd_writer_writes_the_golden_bytes_and_the_reader_reads_them() {
     assert_eq!(read.times, vec![0.0, 0.5]);
     assert_eq!(read.frames, FRAMES.map(|f| f.to_vec()).to_vec());
 }
+
+/// Headers whose counts multiply past 64 bits (2³¹ − 1 vertices × 2³¹ − 1 frames × 12 bytes):
+/// refused as not fitting the file, without an overflow (a panic in checked builds, a wrong
+/// size in others) and without allocating for them.
+#[test]
+fn headers_whose_counts_overflow_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut pc2_bytes = b"POINTCACHE2\0".to_vec();
+    pc2_bytes.extend(hex(&[
+        "01000000", "FFFFFF7F", "00000000", "0000803F", "FFFFFF7F",
+    ]));
+    pc2_bytes.extend([0u8; 24]);
+    let path = dir.path().join("huge.pc2");
+    std::fs::write(&path, &pc2_bytes).unwrap();
+    let err = pc2::read(&path).unwrap_err().to_string();
+    assert!(err.contains("huge.pc2") && err.contains("bytes"), "{err}");
+    let path = dir.path().join("huge.mdd");
+    std::fs::write(
+        &path,
+        hex(&["7FFFFFFF", "7FFFFFFF", "00000000", "00000000"]),
+    )
+    .unwrap();
+    let err = mdd::read(&path).unwrap_err().to_string();
+    assert!(err.contains("huge.mdd") && err.contains("bytes"), "{err}");
+}

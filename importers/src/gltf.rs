@@ -60,9 +60,10 @@ fn parse_nodes(
         path: path.to_path_buf(),
         message,
     };
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| fail(e.to_string()))?;
+    let gltf = from_slice(bytes).map_err(fail)?;
     let buffers = load_buffers(path, &gltf).map_err(fail)?;
     check_accessors(&gltf.document, &buffers).map_err(fail)?;
+    check_attribute_types(&gltf.document).map_err(fail)?;
 
     let mut positions: Vec<[f64; 3]> = Vec::new();
     let mut uvs: Vec<[f64; 2]> = Vec::new();
@@ -243,9 +244,10 @@ fn open(path: &Path) -> Result<(Vec<u8>, gltf::Gltf, Vec<Vec<u8>>), ImportError>
         path: path.to_path_buf(),
         source,
     })?;
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| fail(e.to_string()))?;
+    let gltf = from_slice(&bytes).map_err(fail)?;
     let buffers = load_buffers(path, &gltf).map_err(fail)?;
     check_accessors(&gltf.document, &buffers).map_err(fail)?;
+    check_attribute_types(&gltf.document).map_err(fail)?;
     Ok((bytes, gltf, buffers))
 }
 
@@ -287,9 +289,31 @@ fn load_buffers(path: &Path, gltf: &gltf::Gltf) -> Result<Vec<Vec<u8>>, String> 
                         .decode(payload)
                         .map_err(|e| format!("buffer {}: bad base64 data: {e}", b.index()))?
                 } else {
+                    // Only the declared length, from a regular file that holds it: a URI naming
+                    // a device (/dev/zero) or a byteLength past the file reads nothing.
                     let file = path.parent().unwrap_or(Path::new(".")).join(uri);
-                    std::fs::read(&file)
-                        .map_err(|e| format!("buffer {}: {}: {e}", b.index(), file.display()))?
+                    let at = |e: std::io::Error| {
+                        format!("buffer {}: {}: {e}", b.index(), file.display())
+                    };
+                    let meta = std::fs::metadata(&file).map_err(at)?;
+                    if !meta.is_file() || meta.len() < b.length() as u64 {
+                        return Err(format!(
+                            "buffer {}: {} is not a file of at least {} bytes (its byteLength)",
+                            b.index(),
+                            file.display(),
+                            b.length()
+                        ));
+                    }
+                    let mut data = Vec::with_capacity(b.length());
+                    std::io::Read::read_to_end(
+                        &mut std::io::Read::take(
+                            std::fs::File::open(&file).map_err(at)?,
+                            b.length() as u64,
+                        ),
+                        &mut data,
+                    )
+                    .map_err(at)?;
+                    data
                 }
             }
         };
@@ -304,6 +328,88 @@ fn load_buffers(path: &Path, gltf: &gltf::Gltf) -> Result<Vec<Vec<u8>>, String> 
         out.push(data);
     }
     Ok(out)
+}
+
+/// `gltf::Gltf::from_slice`, safe on any input: gltf-json's validator indexes a primitive's
+/// POSITION accessor before it checks that the index exists (and panics, found by fuzzing), so
+/// every accessor a primitive names is checked first.
+fn from_slice(bytes: &[u8]) -> Result<gltf::Gltf, String> {
+    let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| e.to_string())?;
+    let json = raw.document.into_json();
+    let count = json.accessors.len();
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let targets = prim.targets.iter().flatten();
+            let named = prim
+                .attributes
+                .values()
+                .chain(&prim.indices)
+                .chain(targets.flat_map(|t| {
+                    [&t.positions, &t.normals, &t.tangents]
+                        .into_iter()
+                        .flatten()
+                }));
+            if let Some(bad) = named.map(|i| i.value()).find(|&i| i >= count) {
+                return Err(format!(
+                    "mesh {m}, primitive {p}: accessor {bad} does not exist (the file has {count})"
+                ));
+            }
+        }
+    }
+    let document = gltf::Document::from_json(json).map_err(|e| e.to_string())?;
+    Ok(gltf::Gltf {
+        document,
+        blob: raw.blob,
+    })
+}
+
+/// The attributes weft reads have the component types and shapes glTF allows them (the gltf
+/// crate's readers assume so and panic otherwise): POSITION and NORMAL, also in morph targets,
+/// float VEC3; TEXCOORD_n float, unsigned byte or short VEC2; indices unsigned SCALAR.
+fn check_attribute_types(doc: &gltf::Document) -> Result<(), String> {
+    use gltf::accessor::{DataType as D, Dimensions as S};
+    use gltf::Semantic;
+    for mesh in doc.meshes() {
+        for (p, prim) in mesh.primitives().enumerate() {
+            let here = primitive_name(&mesh, p);
+            let bad = |what: &str, a: &gltf::Accessor| {
+                format!(
+                    "{here}: {what} is {:?} {:?}, which glTF does not allow there",
+                    a.data_type(),
+                    a.dimensions()
+                )
+            };
+            for (semantic, a) in prim.attributes() {
+                let ok = match &semantic {
+                    Semantic::Positions | Semantic::Normals => {
+                        a.data_type() == D::F32 && a.dimensions() == S::Vec3
+                    }
+                    Semantic::TexCoords(_) => {
+                        matches!(a.data_type(), D::F32 | D::U8 | D::U16)
+                            && a.dimensions() == S::Vec2
+                    }
+                    _ => true,
+                };
+                if !ok {
+                    return Err(bad(&format!("{semantic:?}"), &a));
+                }
+            }
+            if let Some(a) = prim.indices() {
+                if !matches!(a.data_type(), D::U8 | D::U16 | D::U32) || a.dimensions() != S::Scalar
+                {
+                    return Err(bad("its indices", &a));
+                }
+            }
+            for (t, target) in prim.morph_targets().enumerate() {
+                for a in [target.positions(), target.normals()].into_iter().flatten() {
+                    if a.data_type() != D::F32 || a.dimensions() != S::Vec3 {
+                        return Err(bad(&format!("morph target {t}"), &a));
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Every view lies inside its buffer and every accessor inside its view.

@@ -1,0 +1,2 @@
+//! The fuzz targets' shared entry point (see `inputs.rs`).
+pub mod inputs;
