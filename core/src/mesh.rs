@@ -96,16 +96,7 @@ impl TriMesh {
         if self.triangles.is_empty() {
             return Err(MeshIssue::Empty);
         }
-        for (vertex, p) in self.positions.iter().enumerate() {
-            if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
-                return Err(MeshIssue::NonFinite {
-                    vertex,
-                    x: p.x,
-                    y: p.y,
-                    z: p.z,
-                });
-            }
-        }
+        self.check_finite()?;
         let count = self.positions.len();
         // Degenerate means area tiny against the triangle's own longest edge squared.
         for (triangle, tri) in self.triangles.iter().enumerate() {
@@ -130,16 +121,7 @@ impl TriMesh {
     /// triangles, which carry no surface. Returns, for each triangle kept, its index before;
     /// fails if none is left.
     pub fn keep_proper_triangles(&mut self) -> Result<Vec<usize>, MeshIssue> {
-        for (vertex, p) in self.positions.iter().enumerate() {
-            if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
-                return Err(MeshIssue::NonFinite {
-                    vertex,
-                    x: p.x,
-                    y: p.y,
-                    z: p.z,
-                });
-            }
-        }
+        self.check_finite()?;
         let count = self.positions.len();
         let mut kept = Vec::with_capacity(self.triangles.len());
         for (triangle, tri) in self.triangles.iter().enumerate() {
@@ -159,6 +141,26 @@ impl TriMesh {
             return Err(MeshIssue::Empty);
         }
         Ok(kept)
+    }
+
+    /// Every position finite, else the first vertex that is not.
+    fn check_finite(&self) -> Result<(), MeshIssue> {
+        match self
+            .positions
+            .iter()
+            .position(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
+        {
+            Some(vertex) => {
+                let p = self.positions[vertex];
+                Err(MeshIssue::NonFinite {
+                    vertex,
+                    x: p.x,
+                    y: p.y,
+                    z: p.z,
+                })
+            }
+            None => Ok(()),
+        }
     }
 
     /// Whether triangle `t` has a repeated corner or an area tiny against its longest edge

@@ -23,17 +23,9 @@ fn primitive_name(mesh: &gltf::Mesh, p: usize) -> String {
     }
 }
 
-pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
-    load_nodes(path, &[])
-}
-
-/// Reads only the mesh nodes named in `nodes` (by node or mesh name; all if empty): the cloth
-/// of a scene that also holds a table, a character, a camera.
-pub fn load_nodes(path: &Path, nodes: &[String]) -> Result<ImportedMesh, ImportError> {
-    load_nodes_as(path, nodes, Role::Cloth)
-}
-
-/// `load_nodes` for `role` (a collider may be any triangles).
+/// Reads only the mesh nodes named in `nodes` (by node or mesh name; all if empty), for `role`:
+/// the cloth of a scene that also holds a table, a character, a camera (a collider may be any
+/// triangles).
 pub fn load_nodes_as(
     path: &Path,
     nodes: &[String],

@@ -10,11 +10,6 @@ use std::path::Path;
 
 use crate::{check_for, weld, ImportError, ImportedMesh, ObjLayout, Role};
 
-/// Reads a cloth mesh.
-pub fn load(path: &Path) -> Result<ImportedMesh, ImportError> {
-    load_as(path, Role::Cloth)
-}
-
 pub fn load_as(path: &Path, role: Role) -> Result<ImportedMesh, ImportError> {
     let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
         path: path.to_path_buf(),

@@ -628,96 +628,65 @@ impl Solver for ImplicitEuler {
 mod tests {
     use super::*;
     use crate::forces;
-    use crate::material::{Material, Membrane};
-    use crate::mesh::grid;
-    use crate::model::{BendingModel, ClothModel};
+    use crate::solver::fixtures::curved_cases;
 
     /// The matrix the implicit solver assembles is the exact stiffness K = −∂f/∂x where its
-    /// dropped terms vanish (for plates, a majorant of it, see below): a 5 × 5 grid bent into a quarter cylinder (its hinges have rest
-    /// angles), at 1.01 × its rest positions. A uniform scale keeps every angle (each hinge's
-    /// moment is zero, so Gauss–Newton's g gᵀ is the whole hinge and plate Hessian), stretches
-    /// every yarn (the transverse parts are live) and keeps the yarns orthogonal (no shear
-    /// force). K v is compared with central differences of the force along v, and the right
-    /// side with the force. Fails if a Hessian block drops a term (the transverse parts, a
-    /// hinge's or a plate's k g gᵀ), has a wrong gradient or stiffness, or lands in the wrong slot.
+    /// dropped terms vanish (`curved_cases`; for plates, a majorant of it, see below): K v is
+    /// compared with central differences of the force along v, and the right side with the
+    /// force. Fails if a Hessian block drops a term (the transverse parts, a hinge's or a
+    /// plate's k g gᵀ), has a wrong gradient or stiffness, or lands in the wrong slot.
     #[test]
     fn assembled_stiffness_is_minus_the_force_derivative() {
-        let mut mesh = grid(0.4, 5, 0.0);
-        let r = 0.4 / std::f64::consts::FRAC_PI_2;
-        for p in &mut mesh.positions {
-            let a = (p.x + 0.2) / r;
-            *p = Vec3::new(r * a.sin(), r * (1.0 - a.cos()), p.z);
-        }
-        // Cotton, and a card-like plate (stiff in bending, soft in stretch) where the hinges'
-        // and plates' blocks carry the normal stiffness rather than vanish beside the yarns'.
-        let plate = Material {
-            bending: 0.5,
-            stretch: 50.0,
-            shear: 20.0,
-            ..Material::cotton()
-        };
-        for (membrane, base) in [Membrane::EdgeSprings, Membrane::Triangles]
-            .into_iter()
-            .flat_map(|m| [(m, Material::cotton()), (m, plate.clone())])
-        {
-            for bending in [BendingModel::Hinges, BendingModel::ShapeOperator] {
-                let material = Material {
-                    membrane,
-                    bending_hysteresis: 0.0,
-                    ..base.clone()
-                };
-                let m = ClothModel::new(&mesh, &material, &[], bending).unwrap();
-                let n = m.particle_count();
-                let x: Vec<Vec3> = m.rest_positions.iter().map(|p| p * 1.01).collect();
-                let zero = vec![Vec3::zeros(); n];
-                let mut solver = ImplicitEuler::new(&m, 1e-3, 100, 1, 1e-3);
-                solver.assemble(&m, &x, &zero, &zero, 0.0, 1.0, 1.0, &Vec3::zeros());
-                let dir: Vec<Vec3> = (0..n)
-                    .map(|i| {
-                        let t = i as f64;
-                        Vec3::new((1.3 * t).sin(), (0.7 * t).cos(), (2.1 * t + 0.4).sin())
-                    })
-                    .collect();
-                let mut av = vec![Vec3::zeros(); n];
-                crate::sparse::multiply(&solver.pattern, &solver.values, &dir, &mut av);
-                let kv: Vec<Vec3> = (0..n).map(|i| av[i] - dir[i] * m.lumped_mass[i]).collect();
-                let force_at = |step: f64| {
-                    let y: Vec<Vec3> = x.iter().zip(&dir).map(|(x, d)| x + d * step).collect();
-                    let mut f = vec![Vec3::zeros(); n];
-                    forces::elastic(&m, &y, &zero, &mut f);
-                    f
-                };
-                let eps = 1e-7;
-                let (fp, fm) = (force_at(eps), force_at(-eps));
-                let hv: Vec<Vec3> = (0..n).map(|i| -(fp[i] - fm[i]) / (2.0 * eps)).collect();
-                let plates = bending == BendingModel::ShapeOperator && base.bending > 0.1;
-                if plates {
-                    // A plate couples its three hinges; the solver gives each hinge the plate's
-                    // row sum |M_ej| (Gershgorin), a per-hinge majorant of the plate's Hessian
-                    // that keeps the matrix's pattern and PSD: vᵀ K v ≥ vᵀ H v, not equality.
-                    let (vkv, vhv) = (crate::sparse::dot(&dir, &kv), crate::sparse::dot(&dir, &hv));
-                    assert!(
-                        vkv >= vhv * (1.0 - 1e-6) && vhv > 0.0,
-                        "{membrane:?}, plates: vᵀKv = {vkv:.4e} below vᵀHv = {vhv:.4e}"
-                    );
-                } else {
-                    let largest = kv.iter().map(|v| v.norm()).fold(0.0, f64::max);
-                    let worst = (0..n).map(|i| (kv[i] - hv[i]).norm()).fold(0.0, f64::max);
-                    assert!(
-                        worst < 1e-5 * largest,
-                        "{membrane:?}, {bending:?}: K v is {worst:.3e} from −∂f/∂x v (|K v| up to {largest:.3e})"
-                    );
-                }
-                let f = force_at(0.0);
-                let off = (0..n)
-                    .map(|i| (solver.rhs[i] - f[i]).norm())
-                    .fold(0.0, f64::max);
-                let fmax = f.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        for case in curved_cases() {
+            let (m, x, label) = (&case.model, &case.x, &case.label);
+            let n = m.particle_count();
+            let zero = vec![Vec3::zeros(); n];
+            let mut solver = ImplicitEuler::new(m, 1e-3, 100, 1, 1e-3);
+            solver.assemble(m, x, &zero, &zero, 0.0, 1.0, 1.0, &Vec3::zeros());
+            let dir: Vec<Vec3> = (0..n)
+                .map(|i| {
+                    let t = i as f64;
+                    Vec3::new((1.3 * t).sin(), (0.7 * t).cos(), (2.1 * t + 0.4).sin())
+                })
+                .collect();
+            let mut av = vec![Vec3::zeros(); n];
+            crate::sparse::multiply(&solver.pattern, &solver.values, &dir, &mut av);
+            let kv: Vec<Vec3> = (0..n).map(|i| av[i] - dir[i] * m.lumped_mass[i]).collect();
+            let force_at = |step: f64| {
+                let y: Vec<Vec3> = x.iter().zip(&dir).map(|(x, d)| x + d * step).collect();
+                let mut f = vec![Vec3::zeros(); n];
+                forces::elastic(m, &y, &zero, &mut f);
+                f
+            };
+            let eps = 1e-7;
+            let (fp, fm) = (force_at(eps), force_at(-eps));
+            let hv: Vec<Vec3> = (0..n).map(|i| -(fp[i] - fm[i]) / (2.0 * eps)).collect();
+            if case.plates {
+                // A plate couples its three hinges; the solver gives each hinge the plate's
+                // row sum |M_ej| (Gershgorin), a per-hinge majorant of the plate's Hessian
+                // that keeps the matrix's pattern and PSD: vᵀ K v ≥ vᵀ H v, not equality.
+                let (vkv, vhv) = (crate::sparse::dot(&dir, &kv), crate::sparse::dot(&dir, &hv));
                 assert!(
-                    off < 1e-9 * fmax,
-                    "{membrane:?}, {bending:?}: right side {off:.3e} from the force"
+                    vkv >= vhv * (1.0 - 1e-6) && vhv > 0.0,
+                    "{label}: vᵀKv = {vkv:.4e} below vᵀHv = {vhv:.4e}"
+                );
+            } else {
+                let largest = kv.iter().map(|v| v.norm()).fold(0.0, f64::max);
+                let worst = (0..n).map(|i| (kv[i] - hv[i]).norm()).fold(0.0, f64::max);
+                assert!(
+                    worst < 1e-5 * largest,
+                    "{label}: K v is {worst:.3e} from −∂f/∂x v (|K v| up to {largest:.3e})"
                 );
             }
+            let f = force_at(0.0);
+            let off = (0..n)
+                .map(|i| (solver.rhs[i] - f[i]).norm())
+                .fold(0.0, f64::max);
+            let fmax = f.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            assert!(
+                off < 1e-9 * fmax,
+                "{label}: right side {off:.3e} from the force"
+            );
         }
     }
 }

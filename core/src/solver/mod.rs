@@ -359,3 +359,64 @@ impl SolverSettings {
         }
     }
 }
+
+/// What the solvers' matrix tests run on (`implicit.rs`, `vbd.rs`).
+#[cfg(test)]
+pub(crate) mod fixtures {
+    use crate::material::{Material, Membrane};
+    use crate::mesh::grid;
+    use crate::model::{BendingModel, ClothModel};
+    use crate::Vec3;
+
+    /// One model at positions where Gauss–Newton's dropped terms vanish.
+    pub(crate) struct Case {
+        pub label: String,
+        pub model: ClothModel,
+        pub x: Vec<Vec3>,
+        /// Bending by plates in the card-like material, where the plate's block is a majorant.
+        pub plates: bool,
+    }
+
+    /// A 5 × 5 grid bent into a quarter cylinder (its hinges have rest angles), at 1.01 × its
+    /// rest positions: a uniform scale keeps every angle (hinge moments zero), stretches every
+    /// yarn (the transverse parts live) and keeps the yarns orthogonal (no shear force). For
+    /// edge springs and triangles, hinges and plates, in cotton and in a card-like plate (stiff
+    /// in bending, soft in stretch, so bending carries the normal stiffness); no hysteresis or
+    /// damping.
+    pub(crate) fn curved_cases() -> Vec<Case> {
+        let mut mesh = grid(0.4, 5, 0.0);
+        let r = 0.4 / std::f64::consts::FRAC_PI_2;
+        for p in &mut mesh.positions {
+            let a = (p.x + 0.2) / r;
+            *p = Vec3::new(r * a.sin(), r * (1.0 - a.cos()), p.z);
+        }
+        let card = Material {
+            bending: 0.5,
+            stretch: 50.0,
+            shear: 20.0,
+            ..Material::cotton()
+        };
+        let mut cases = Vec::new();
+        for membrane in [Membrane::EdgeSprings, Membrane::Triangles] {
+            for (name, base) in [("cotton", Material::cotton()), ("card", card.clone())] {
+                for bending in [BendingModel::Hinges, BendingModel::ShapeOperator] {
+                    let material = Material {
+                        membrane,
+                        bending_hysteresis: 0.0,
+                        damping: 0.0,
+                        ..base.clone()
+                    };
+                    let model = ClothModel::new(&mesh, &material, &[], bending).unwrap();
+                    let x = model.rest_positions.iter().map(|p| p * 1.01).collect();
+                    cases.push(Case {
+                        label: format!("{membrane:?}, {bending:?}, {name}"),
+                        model,
+                        x,
+                        plates: bending == BendingModel::ShapeOperator && name == "card",
+                    });
+                }
+            }
+        }
+        cases
+    }
+}

@@ -406,91 +406,59 @@ impl VertexBlockDescent {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::material::{Material, Membrane};
-    use crate::mesh::grid;
-    use crate::model::BendingModel;
+    use crate::solver::fixtures::curved_cases;
 
     /// Each vertex's Newton system, f_i and H_ii = m/h² + Σ K_ii, against the elastic force and
-    /// central differences of f_i in x_i, where the dropped terms vanish (a quarter cylinder at
-    /// 1.01 × its rest shape, as for the implicit solver's matrix: hinges at their rest angles,
-    /// yarns stretched, no shear, no damping; plates give a majorant). Fails if a vertex block drops a term (the
-    /// transverse parts, a hinge's or a plate's g gᵀ k) or its force misses an element.
+    /// central differences of f_i in x_i, where the dropped terms vanish (`curved_cases`;
+    /// plates give a majorant). Fails if a vertex block drops a term (the transverse parts, a
+    /// hinge's or a plate's g gᵀ k) or its force misses an element.
     #[test]
     fn local_systems_are_the_force_and_its_derivative() {
-        let mut mesh = grid(0.4, 5, 0.0);
-        let r = 0.4 / std::f64::consts::FRAC_PI_2;
-        for p in &mut mesh.positions {
-            let a = (p.x + 0.2) / r;
-            *p = Vec3::new(r * a.sin(), r * (1.0 - a.cos()), p.z);
-        }
-        // Cotton, and a card-like plate (stiff in bending, soft in stretch) where the hinges'
-        // and plates' blocks carry the normal stiffness rather than vanish beside the yarns'.
-        let plate = Material {
-            bending: 0.5,
-            stretch: 50.0,
-            shear: 20.0,
-            ..Material::cotton()
-        };
-        for (membrane, base) in [Membrane::EdgeSprings, Membrane::Triangles]
-            .into_iter()
-            .flat_map(|m| [(m, Material::cotton()), (m, plate.clone())])
-        {
-            for bending in [BendingModel::Hinges, BendingModel::ShapeOperator] {
-                let material = Material {
-                    membrane,
-                    bending_hysteresis: 0.0,
-                    damping: 0.0,
-                    ..base.clone()
-                };
-                let m = ClothModel::new(&mesh, &material, &[], bending).unwrap();
-                let n = m.particle_count();
-                let x: Vec<Vec3> = m.rest_positions.iter().map(|p| p * 1.01).collect();
-                let zero = vec![Vec3::zeros(); n];
-                let h = 1e-3;
-                let mut solver = VertexBlockDescent::new(&m, 1);
-                let at = |solver: &mut VertexBlockDescent, y: &[Vec3], i: usize| {
-                    solver.previous = y.to_vec();
-                    solver.inertia_target = y.to_vec();
-                    elements::hinge_angles(&m.hinges, y, &mut solver.angles);
-                    solver.local_system(&m, i, y, h)
-                };
-                let mut f = vec![Vec3::zeros(); n];
-                forces::elastic(&m, &x, &zero, &mut f);
-                for i in [0usize, 7, 12, 18] {
-                    let (fi, hii) = at(&mut solver, &x, i);
-                    assert!(
-                        (fi - f[i]).norm() < 1e-9 * (1.0 + f[i].norm()),
-                        "{membrane:?}, {bending:?}, vertex {i}: force {fi:?} vs {:?}",
+        for case in curved_cases() {
+            let (m, x, label) = (&case.model, &case.x, &case.label);
+            let n = m.particle_count();
+            let zero = vec![Vec3::zeros(); n];
+            let h = 1e-3;
+            let mut solver = VertexBlockDescent::new(m, 1);
+            solver.previous = x.clone();
+            solver.inertia_target = x.clone();
+            elements::hinge_angles(&m.hinges, x, &mut solver.angles);
+            let mut f = vec![Vec3::zeros(); n];
+            forces::elastic(m, x, &zero, &mut f);
+            for i in [0usize, 7, 12, 18] {
+                let (fi, hii) = solver.local_system(m, i, x, h);
+                assert!(
+                    (fi - f[i]).norm() < 1e-9 * (1.0 + f[i].norm()),
+                    "{label}, vertex {i}: force {fi:?} vs {:?}",
+                    f[i]
+                );
+                let k = hii - Block::identity() * (m.lumped_mass[i] / (h * h));
+                let eps = 1e-7;
+                let mut fd = Block::zeros();
+                for c in 0..3 {
+                    let force_at = |step: f64| {
+                        let mut y = x.clone();
+                        y[i][c] += step;
+                        let mut f = vec![Vec3::zeros(); n];
+                        forces::elastic(m, &y, &zero, &mut f);
                         f[i]
+                    };
+                    fd.set_column(c, &(-(force_at(eps) - force_at(-eps)) / (2.0 * eps)));
+                }
+                if case.plates {
+                    // Plates: a per-hinge majorant (see the implicit solver's test), so the
+                    // vertex block is at least the true one: K_ii − H_ii positive semi-definite.
+                    let gap = (k - fd).symmetric_eigenvalues().min();
+                    assert!(
+                        gap > -1e-6 * fd.norm(),
+                        "{label}, vertex {i}: K_ii − H_ii has eigenvalue {gap:.3e}"
                     );
-                    let k = hii - Block::identity() * (m.lumped_mass[i] / (h * h));
-                    let eps = 1e-7;
-                    let mut fd = Block::zeros();
-                    for c in 0..3 {
-                        let force_at = |step: f64| {
-                            let mut y = x.clone();
-                            y[i][c] += step;
-                            let mut f = vec![Vec3::zeros(); n];
-                            forces::elastic(&m, &y, &zero, &mut f);
-                            f[i]
-                        };
-                        fd.set_column(c, &(-(force_at(eps) - force_at(-eps)) / (2.0 * eps)));
-                    }
-                    if bending == BendingModel::ShapeOperator && base.bending > 0.1 {
-                        // Plates: a per-hinge majorant (see the implicit solver's test), so the
-                        // vertex block is at least the true one: K_ii − H_ii positive semi-definite.
-                        let gap = (k - fd).symmetric_eigenvalues().min();
-                        assert!(
-                            gap > -1e-6 * fd.norm(),
-                            "{membrane:?}, plates, vertex {i}: K_ii − H_ii has eigenvalue {gap:.3e}"
-                        );
-                    } else {
-                        let off = (k - fd).norm();
-                        assert!(
-                            off < 1e-5 * fd.norm(),
-                            "{membrane:?}, {bending:?}, vertex {i}: H_ii {k:?} vs −∂f_i/∂x_i {fd:?}"
-                        );
-                    }
+                } else {
+                    let off = (k - fd).norm();
+                    assert!(
+                        off < 1e-5 * fd.norm(),
+                        "{label}, vertex {i}: H_ii {k:?} vs −∂f_i/∂x_i {fd:?}"
+                    );
                 }
             }
         }
