@@ -617,7 +617,7 @@ pub(crate) mod tests {
         assert!(e.contains("buffer 0 is truncated: 72 bytes of 96"), "{e}");
         let e = parse_str("{\"asset\":").unwrap_err().to_string();
         assert!(e.starts_with("test.gltf: "), "{e}");
-        let e = load(Path::new("/nonexistent/cloth.glb"))
+        let e = load_nodes_as(Path::new("/nonexistent/cloth.glb"), &[], Role::Cloth)
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/cloth.glb"), "{e}");

@@ -224,7 +224,7 @@ mod tests {
             e.contains("face 3 (line 8)") && e.contains("more than two triangles"),
             "{e}"
         );
-        let e = load(Path::new("/nonexistent/cloth.obj"))
+        let e = load_as(Path::new("/nonexistent/cloth.obj"), Role::Cloth)
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/cloth.obj"), "{e}");
