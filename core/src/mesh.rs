@@ -97,16 +97,9 @@ impl TriMesh {
             return Err(MeshIssue::Empty);
         }
         self.check_finite()?;
-        let count = self.positions.len();
+        self.check_indices()?;
         // Degenerate means area tiny against the triangle's own longest edge squared.
         for (triangle, tri) in self.triangles.iter().enumerate() {
-            if let Some(&index) = tri.iter().find(|&&i| i as usize >= count) {
-                return Err(MeshIssue::IndexOutOfRange {
-                    triangle,
-                    index,
-                    count,
-                });
-            }
             if self.is_degenerate(triangle) {
                 let [a, b, c] = tri.map(|i| self.positions[i as usize]);
                 let area = 0.5 * (b - a).cross(&(c - a)).norm();
@@ -122,16 +115,9 @@ impl TriMesh {
     /// fails if none is left.
     pub fn keep_proper_triangles(&mut self) -> Result<Vec<usize>, MeshIssue> {
         self.check_finite()?;
-        let count = self.positions.len();
+        self.check_indices()?;
         let mut kept = Vec::with_capacity(self.triangles.len());
-        for (triangle, tri) in self.triangles.iter().enumerate() {
-            if let Some(&index) = tri.iter().find(|&&i| i as usize >= count) {
-                return Err(MeshIssue::IndexOutOfRange {
-                    triangle,
-                    index,
-                    count,
-                });
-            }
+        for triangle in 0..self.triangles.len() {
             if !self.is_degenerate(triangle) {
                 kept.push(triangle);
             }
@@ -161,6 +147,21 @@ impl TriMesh {
             }
             None => Ok(()),
         }
+    }
+
+    /// Every triangle's corners name existing vertices, else the first that does not.
+    fn check_indices(&self) -> Result<(), MeshIssue> {
+        let count = self.positions.len();
+        for (triangle, tri) in self.triangles.iter().enumerate() {
+            if let Some(&index) = tri.iter().find(|&&i| i as usize >= count) {
+                return Err(MeshIssue::IndexOutOfRange {
+                    triangle,
+                    index,
+                    count,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Whether triangle `t` has a repeated corner or an area tiny against its longest edge
