@@ -27,7 +27,8 @@ pub const STICK_SPEED: f64 = 1e-4;
 pub struct Contacts {
     pub particle: Vec<u32>,
     pub normal: Vec<Vec3>,
-    /// Depth into the gap, m (> 0).
+    /// Depth into the gap, m: > 0 inside it, < 0 for a speculative contact (the distance a step
+    /// is predicted to close before it touches).
     pub depth: Vec<f64>,
     pub friction: Vec<f64>,
     /// Index of the collider touched, and its surface's velocity there (m/s).
@@ -121,6 +122,25 @@ impl Contacts {
     /// collider, keeping the deepest contact of each, and every stretch edge whose inside comes
     /// within the gap deeper than its ends do (edges across a rim or corner).
     pub fn find(&mut self, colliders: &[Collider], model: &ClothModel, x: &[Vec3]) {
+        self.find_ahead(colliders, model, x, None);
+    }
+
+    /// `find`, and with `ahead = (v, g, h)` also every particle whose inertial prediction
+    /// x + h v + ½ h² g reaches its gap within the step: a speculative contact (Catto's
+    /// speculative margin) of negative depth, the distance still to go. So a long step lands
+    /// the particle on the surface inside the solve instead of leaving it to
+    /// `collider::resolve_contacts` after it, where the springs around it cannot answer (the
+    /// rim spike at impact). The spring is linear in x₁: it pushes once the step has closed that
+    /// distance, and pulls, for that one substep, a particle the solve stops short of the surface
+    /// (releasing those and solving again, an active set, cost 1.6–3× the CG work on the
+    /// tablecloth for no lower strain: `docs/measurements.md`).
+    pub fn find_ahead(
+        &mut self,
+        colliders: &[Collider],
+        model: &ClothModel,
+        x: &[Vec3],
+        ahead: Option<(&[Vec3], Vec3, f64)>,
+    ) {
         self.particle.clear();
         self.normal.clear();
         self.depth.clear();
@@ -135,7 +155,8 @@ impl Contacts {
         self.distance.resize(n, f64::INFINITY);
         self.distance_normal.resize(n, Vec3::zeros());
         self.best.clear();
-        self.best.resize(n, (0.0, Vec3::zeros(), 0.0, 0));
+        self.best
+            .resize(n, (f64::NEG_INFINITY, Vec3::zeros(), 0.0, 0));
         let material = &model.material;
         let springs = &model.edges;
         // An edge stretched by half still reaches this far from its ends.
@@ -150,15 +171,20 @@ impl Contacts {
             let mut near_any = false;
             for (i, p) in x.iter().enumerate() {
                 self.distance[i] = f64::INFINITY;
-                if model.pinned[i] || !c.may_touch(p, gap + longest) {
+                // The inertial prediction's displacement over the step, relative to the surface.
+                let step = ahead.map(|(v, g, h)| (v[i] - c.velocity_at(p)) * h + g * (0.5 * h * h));
+                let reach = step.map_or(0.0, |s| s.norm());
+                if model.pinned[i] || !c.may_touch(p, gap + longest + reach) {
                     continue;
                 }
                 let (d, nrm) = c.moving_distance(p);
                 self.distance[i] = d;
                 self.distance_normal[i] = nrm;
                 near_any = true;
-                if gap - d > self.best[i].0 {
-                    self.best[i] = (gap - d, nrm, mu, ci as u32);
+                let closing = step.map_or(0.0, |s| (-nrm.dot(&s)).max(0.0));
+                let depth = gap - d;
+                if depth + closing > 0.0 && depth > self.best[i].0 {
+                    self.best[i] = (depth, nrm, mu, ci as u32);
                 }
             }
             if !near_any {
@@ -202,7 +228,7 @@ impl Contacts {
             }
         }
         for (i, &(depth, nrm, mu, ci)) in self.best.iter().enumerate() {
-            if depth > 0.0 {
+            if depth > f64::NEG_INFINITY {
                 self.particle.push(i as u32);
                 self.normal.push(nrm);
                 self.depth.push(depth);
@@ -212,6 +238,66 @@ impl Contacts {
                 self.surface_velocity.push(c.velocity_at(&x[i]));
             }
         }
+    }
+
+    /// Adds the particles not yet in contact whose path `x0 → x1` (a solve's end of step) ends
+    /// inside a collider: the contacts a long step would otherwise meet only in
+    /// `collider::resolve_contacts`, after the solve, where its springs cannot answer. Each takes
+    /// the surface its path met (`Collider::path_contact`) and its depth at `x0` along that
+    /// surface's normal, negative while it is still above it (a speculative contact: the
+    /// constraint is linear in x₁, so the next solve stops it at the surface, not at x₀).
+    /// Returns how many were added that end deeper than `deep` inside (the ones worth another
+    /// solve: `resolve_contacts` would move them far enough to strain their edges).
+    pub fn add_path_contacts(
+        &mut self,
+        colliders: &[Collider],
+        model: &ClothModel,
+        x0: &[Vec3],
+        x1: &[Vec3],
+        deep: f64,
+    ) -> usize {
+        if colliders.is_empty() {
+            return 0;
+        }
+        let n = x0.len();
+        let mut touching = vec![false; n];
+        for &i in &self.particle {
+            touching[i as usize] = true;
+        }
+        let mut met = 0;
+        let material = &model.material;
+        let (lo0, hi0) = crate::collider::bounds(x0.iter());
+        let (lo1, hi1) = crate::collider::bounds(x1.iter());
+        let (lo, hi) = (lo0.inf(&lo1), hi0.sup(&hi1));
+        for (ci, c) in colliders.iter().enumerate() {
+            let gap = material.thickness + c.thickness;
+            if !c.may_reach(&lo, &hi, gap) {
+                continue;
+            }
+            let mu = c.friction.unwrap_or(material.friction);
+            for i in 0..n {
+                if touching[i] || model.pinned[i] {
+                    continue;
+                }
+                let Some((d1, nrm)) = c.path_contact(&x0[i], &x1[i], gap) else {
+                    continue;
+                };
+                // Only a path that ends inside the surface: one that ends in the gap is met by
+                // the next substep's `find` with the springs' help.
+                if d1 >= 0.0 {
+                    continue;
+                }
+                touching[i] = true;
+                met += (d1 < -deep) as usize;
+                self.particle.push(i as u32);
+                self.normal.push(nrm);
+                self.depth.push(gap - (d1 - nrm.dot(&(x1[i] - x0[i]))));
+                self.friction.push(mu);
+                self.collider.push(ci as u32);
+                self.surface_velocity.push(c.velocity_at(&x1[i]));
+            }
+        }
+        met
     }
 
     /// The impulses these contacts gave the cloth over a substep of `h` from (`x0`, `v0`) to
@@ -245,7 +331,8 @@ impl Contacts {
             let normal = k * (depth - n.dot(&dx)) - c * un;
             let ut = u - n * un;
             let ut0 = u0 - n * n.dot(&u0);
-            let ct = mu * fnorm / ut0.norm().max(STICK_SPEED);
+            // Friction as the solver takes it: none at a speculative contact (δ < 0).
+            let ct = mu * fnorm.max(0.0) / ut0.norm().max(STICK_SPEED);
             let j = (n * normal - ut * ct) * h;
             let r = &mut reactions[ci as usize];
             let arm = p - colliders[ci as usize].translation();
@@ -307,7 +394,7 @@ impl Contacts {
             let vt = v - n * n.dot(v);
             let speed = vt.norm();
             let friction = if speed > 0.0 {
-                -vt * ((mu * fnorm).min(m * speed / h) / speed)
+                -vt * ((mu * fnorm.max(0.0)).min(m * speed / h) / speed)
             } else {
                 Vec3::zeros()
             };
@@ -355,6 +442,71 @@ pub fn coefficients(m: f64, depth: f64) -> (f64, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::collider::ColliderShape;
+    use crate::material::Material;
+    use crate::mesh::grid;
+    use crate::model::{BendingModel, ClothModel};
+
+    /// A cloth 1 cm above a tabletop, falling at `speed`, over a step of `h`: `find` sees no
+    /// contact; `find_ahead` takes every particle over the top whose prediction reaches the gap,
+    /// at the depth still to go (negative), and none that moves away or falls too slowly to
+    /// arrive within the step. The path check adds what a solve ran into.
+    #[test]
+    fn speculative_contacts_are_the_ones_a_step_reaches() {
+        let top = Collider::new(
+            "top",
+            ColliderShape::Box {
+                half_extents: Vec3::new(1.0, 0.05, 1.0),
+            },
+            Vec3::new(0.0, 0.85, 0.0),
+            Vec3::zeros(),
+        );
+        let model = ClothModel::new(
+            &grid(0.4, 4, 0.91),
+            &Material::cotton(),
+            &[],
+            BendingModel::Hinges,
+        )
+        .unwrap();
+        let gap = model.material.thickness + top.thickness;
+        let x = &model.rest_positions;
+        let n = x.len();
+        let g = Vec3::new(0.0, -9.81, 0.0);
+        let mut c = Contacts::default();
+        c.find(std::slice::from_ref(&top), &model, x);
+        assert!(c.is_empty());
+        let h = 0.01;
+        // Falling at 2 m/s: 2 cm in the step, more than the 1 cm (less the gap) to go.
+        let falling = vec![Vec3::new(0.0, -2.0, 0.0); n];
+        c.find_ahead(
+            std::slice::from_ref(&top),
+            &model,
+            x,
+            Some((&falling, g, h)),
+        );
+        assert_eq!(c.len(), n);
+        for j in 0..c.len() {
+            assert!((c.depth[j] - (gap - 0.01)).abs() < 1e-6, "{}", c.depth[j]);
+            assert!((c.normal[j] - Vec3::y()).norm() < 1e-9);
+        }
+        // Rising, or falling from rest (½ g h² = 0.5 mm), reaches nothing.
+        for v in [Vec3::new(0.0, 2.0, 0.0), Vec3::zeros()] {
+            let v = vec![v; n];
+            c.find_ahead(std::slice::from_ref(&top), &model, x, Some((&v, g, h)));
+            assert!(c.is_empty(), "{} contacts", c.len());
+        }
+        // A solve that went 2 cm down ran into the top: the path check adds all of them (their
+        // ends lie 1 cm − gap inside, deeper than 1 mm).
+        let x1: Vec<Vec3> = x.iter().map(|p| p - Vec3::new(0.0, 0.02, 0.0)).collect();
+        let met = c.add_path_contacts(std::slice::from_ref(&top), &model, x, &x1, 1e-3);
+        assert_eq!((met, c.len()), (n, n));
+        assert!((c.depth[0] - (gap - 0.01)).abs() < 1e-6, "{}", c.depth[0]);
+        // Already held: added once only.
+        assert_eq!(
+            c.add_path_contacts(std::slice::from_ref(&top), &model, x, &x1, 1e-3),
+            0
+        );
+    }
 
     #[test]
     fn the_bound_lies_below_the_distance_along_a_rim() {

@@ -26,6 +26,12 @@ use crate::{elements, forces};
 
 /// Fold rate below which bending hysteresis acts as sticking, rad/s.
 const STICK_RATE: f64 = 1e-2;
+/// Extra solves a substep may take for contacts its step runs into.
+const CONTACT_PASSES: usize = 2;
+/// A contact the step runs into deeper than this fraction of the shortest edge gets another
+/// solve (shallower ones are left to `collider::resolve_contacts`: its move strains an edge by
+/// at most about this fraction).
+const DEEP: f64 = 0.005;
 
 pub struct ImplicitEuler {
     tolerance: f64,
@@ -49,6 +55,12 @@ pub struct ImplicitEuler {
     /// The Newton iterate v₁ and its end-of-substep positions x₁.
     velocity: Vec<Vec3>,
     x1: Vec<Vec3>,
+    /// The system's diagonal blocks and right-hand side without the particles' contacts, and
+    /// the iterate it was linearised at: a solve redone for a changed contact set starts from
+    /// them instead of assembling again (empty in a scene without colliders).
+    base_diagonal: Vec<Block>,
+    base_rhs: Vec<Vec3>,
+    base_velocity: Vec<Vec3>,
     contacts: Contacts,
     /// Who adds to each particle's right-hand side and to each block (see `Gather`).
     gather: Gather,
@@ -222,6 +234,9 @@ impl ImplicitEuler {
             previous: zeros(),
             velocity: zeros(),
             x1: zeros(),
+            base_diagonal: Vec::new(),
+            base_rhs: Vec::new(),
+            base_velocity: Vec::new(),
             contacts: Contacts::default(),
             gather,
             spring_rhs: vec![Vec3::zeros(); pairs.len()],
@@ -398,8 +413,10 @@ impl ImplicitEuler {
             });
     }
 
-    /// Filtered, block-Jacobi preconditioned CG on A Δv = rhs, warm-started from `dv`.
-    fn solve(&mut self, pinned: &[bool]) -> usize {
+    /// Filtered, block-Jacobi preconditioned CG on A Δv = rhs, warm-started from `dv`, to the
+    /// preconditioned residual `tolerance` × that of rhs, or `floor` if that is larger. Returns
+    /// the iterations and the target it stopped at.
+    fn solve(&mut self, pinned: &[bool], floor: f64) -> (usize, f64) {
         let p = &self.pattern;
         for (i, m) in self.preconditioner.iter_mut().enumerate() {
             *m = self.values[p.diagonal[i] as usize]
@@ -429,7 +446,7 @@ impl ImplicitEuler {
         // Stop on the preconditioned residual relative to that of the right-hand side.
         precondition(&self.preconditioner, &self.rhs, &mut self.s);
         filter(&mut self.s);
-        let target = self.tolerance * self.tolerance * sparse::dot(&self.rhs, &self.s);
+        let target = (self.tolerance * self.tolerance * sparse::dot(&self.rhs, &self.s)).max(floor);
         let mut iterations = 0;
         let partials = &mut self.partials;
         while iterations < self.max_iterations && delta > target {
@@ -463,7 +480,7 @@ impl ImplicitEuler {
             sparse::next_direction(&mut self.c, &self.s, beta, pinned);
             iterations += 1;
         }
-        iterations
+        (iterations, target)
     }
 }
 
@@ -482,46 +499,103 @@ impl Solver for ImplicitEuler {
         let beta = model.material.damping;
         let g = env.gravity;
         let (x0, v0) = (&state.positions, &state.velocities);
-        self.contacts.find(env.colliders, model, x0);
+        self.contacts
+            .find_ahead(env.colliders, model, x0, Some((v0, env.gravity, h)));
         let air = env.air.acts();
         if air {
             forces::air_drag(&env.air, model, x0, v0, &mut self.drag);
         }
         self.velocity.copy_from_slice(v0);
-        let (mut iterations, mut newton) = (0, 0);
+        let (mut iterations, mut newton, mut passes) = (0, 0, 0);
+        let (mut first_target, mut redo) = (0.0, false);
+        let colliders = !env.colliders.is_empty();
         // Newton on M(v₁ − v₀) = h f(x₁) + h M g − h D v₁: the first iterate linearises f at x₀
         // (Baraff–Witkin's one step); later ones at the current x₁, until the update moves no
         // particle by more than `newton_tolerance` of the shortest edge.
         // A = M + (½h² + h β) K + h D_air, the air's drag linearised at v₀ (f = −D_air v).
         let scale = 0.5 * h * h + h * beta;
+        let mut first = true;
         loop {
-            let first = newton == 0;
-            if first {
-                // rhs = h (f + M g) − h (β + h) K v₀.
-                self.assemble(model, x0, v0, v0, beta + h, h, scale, &g);
+            if redo {
+                // The same linearisation, another contact set: the last solve again.
+                for (&d, b) in self.pattern.diagonal.iter().zip(&self.base_diagonal) {
+                    self.values[d as usize] = *b;
+                }
+                self.rhs.copy_from_slice(&self.base_rhs);
+                self.velocity.copy_from_slice(&self.base_velocity);
+                if !first {
+                    self.predict(model, x0, v0, h);
+                }
             } else {
-                // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀).
-                self.predict(model, x0, v0, h);
-                let (x1, v1) = (
-                    std::mem::take(&mut self.x1),
-                    std::mem::take(&mut self.velocity),
-                );
-                self.assemble(model, &x1, &v1, v0, beta, h, scale, &g);
-                (self.x1, self.velocity) = (x1, v1);
-                self.rhs
-                    .par_iter_mut()
-                    .zip(&model.lumped_mass)
-                    .zip(self.velocity.par_iter().zip(v0))
-                    .with_min_len(MIN_PAR_LEN)
-                    .for_each(|((b, &m), (v1, v0))| *b -= (v1 - v0) * m);
-            }
-            if air {
-                for i in 0..model.particle_count() {
-                    // f = b − D v₁: D into the matrix, b − D v into the right-hand side.
-                    let d = self.pattern.diagonal[i] as usize;
-                    let drag = &self.drag[i];
-                    self.values[d] += drag.d * h;
-                    self.rhs[i] += (drag.b - drag.d * self.velocity[i]) * h;
+                first = newton == 0;
+                if first {
+                    // rhs = h (f + M g) − h (β + h) K v₀.
+                    self.assemble(model, x0, v0, v0, beta + h, h, scale, &g);
+                } else {
+                    // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀).
+                    self.predict(model, x0, v0, h);
+                    let (x1, v1) = (
+                        std::mem::take(&mut self.x1),
+                        std::mem::take(&mut self.velocity),
+                    );
+                    self.assemble(model, &x1, &v1, v0, beta, h, scale, &g);
+                    (self.x1, self.velocity) = (x1, v1);
+                    self.rhs
+                        .par_iter_mut()
+                        .zip(&model.lumped_mass)
+                        .zip(self.velocity.par_iter().zip(v0))
+                        .with_min_len(MIN_PAR_LEN)
+                        .for_each(|((b, &m), (v1, v0))| *b -= (v1 - v0) * m);
+                }
+                if air {
+                    for i in 0..model.particle_count() {
+                        // f = b − D v₁: D into the matrix, b − D v into the right-hand side.
+                        let d = self.pattern.diagonal[i] as usize;
+                        let drag = &self.drag[i];
+                        self.values[d] += drag.d * h;
+                        self.rhs[i] += (drag.b - drag.d * self.velocity[i]) * h;
+                    }
+                }
+                // Edge contacts: the same at a point x_p = (1 − t) x_a + t x_b of the edge, the
+                // force shared by its ends with weights w = (1 − t, t), the stiffness as w wᵀ ⊗ K.
+                let edges = &self.contacts.edges;
+                for j in 0..edges.len() {
+                    let e = edges.edge[j] as usize;
+                    let ends = [model.edges.a[e] as usize, model.edges.b[e] as usize];
+                    let t = edges.t[j];
+                    let w = [1.0 - t, t];
+                    let point = |v: &[Vec3]| v[ends[0]] * w[0] + v[ends[1]] * w[1];
+                    let m = w[0] * model.lumped_mass[ends[0]] + w[1] * model.lumped_mass[ends[1]];
+                    let (k, c, fnorm) = contact::coefficients(m, edges.depth[j]);
+                    let nrm = edges.normal[j];
+                    let nn = nrm * nrm.transpose();
+                    let tangent = Block::identity() - nn;
+                    let vs = edges.surface_velocity[j];
+                    let (vp0, vp) = (point(v0) - vs, point(&self.velocity) - vs);
+                    let normal_rhs = if first {
+                        fnorm - h * k * nrm.dot(&(vp0 + vs)) - c * nrm.dot(&vp0)
+                    } else {
+                        fnorm - k * nrm.dot(&(point(&self.x1) - point(x0))) - c * nrm.dot(&vp)
+                    };
+                    let ct = edges.friction[j] * fnorm / (tangent * vp0).norm().max(STICK_SPEED);
+                    let block = nn * (0.5 * h * h * k + h * c) + tangent * (h * ct);
+                    let slots = self.edge_slots[e];
+                    for (s, (p, q)) in slots.iter().zip([(0, 0), (0, 1), (1, 0), (1, 1)]) {
+                        self.values[*s as usize] += block * (w[p] * w[q]);
+                    }
+                    let f = nrm * (h * normal_rhs) - tangent * vp * (h * ct);
+                    self.rhs[ends[0]] += f * w[0];
+                    self.rhs[ends[1]] += f * w[1];
+                }
+                if colliders {
+                    // What a redone solve starts from: all but the particles' contacts, which
+                    // touch only the diagonal blocks and the right-hand side.
+                    let diagonal = &self.pattern.diagonal;
+                    self.base_diagonal.clear();
+                    self.base_diagonal
+                        .extend(diagonal.iter().map(|&d| self.values[d as usize]));
+                    copy_into(&mut self.base_rhs, &self.rhs);
+                    copy_into(&mut self.base_velocity, &self.velocity);
                 }
             }
             // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n, and friction
@@ -545,57 +619,53 @@ impl Solver for ImplicitEuler {
                 self.rhs[i] += nrm * (h * normal_rhs);
                 let tangent = Block::identity() - nn;
                 let vt0 = (tangent * (v0[i] - vs)).norm();
-                let ct = self.contacts.friction[j] * fnorm / vt0.max(STICK_SPEED);
+                // A speculative contact (δ < 0: still above the surface at x₀) has no normal
+                // force to bound friction by; its friction starts with the next substep.
+                let ct = self.contacts.friction[j] * fnorm.max(0.0) / vt0.max(STICK_SPEED);
                 self.values[d] += tangent * (h * ct);
                 self.rhs[i] -= tangent * (self.velocity[i] - vs) * (h * ct);
             }
-            // Edge contacts: the same at a point x_p = (1 − t) x_a + t x_b of the edge, the
-            // force shared by its ends with weights w = (1 − t, t), the stiffness as w wᵀ ⊗ K.
-            let edges = &self.contacts.edges;
-            for j in 0..edges.len() {
-                let e = edges.edge[j] as usize;
-                let ends = [model.edges.a[e] as usize, model.edges.b[e] as usize];
-                let t = edges.t[j];
-                let w = [1.0 - t, t];
-                let point = |v: &[Vec3]| v[ends[0]] * w[0] + v[ends[1]] * w[1];
-                let m = w[0] * model.lumped_mass[ends[0]] + w[1] * model.lumped_mass[ends[1]];
-                let (k, c, fnorm) = contact::coefficients(m, edges.depth[j]);
-                let nrm = edges.normal[j];
-                let nn = nrm * nrm.transpose();
-                let tangent = Block::identity() - nn;
-                let vs = edges.surface_velocity[j];
-                let (vp0, vp) = (point(v0) - vs, point(&self.velocity) - vs);
-                let normal_rhs = if first {
-                    fnorm - h * k * nrm.dot(&(vp0 + vs)) - c * nrm.dot(&vp0)
-                } else {
-                    fnorm - k * nrm.dot(&(point(&self.x1) - point(x0))) - c * nrm.dot(&vp)
-                };
-                let ct = edges.friction[j] * fnorm / (tangent * vp0).norm().max(STICK_SPEED);
-                let block = nn * (0.5 * h * h * k + h * c) + tangent * (h * ct);
-                let slots = self.edge_slots[e];
-                for (s, (p, q)) in slots.iter().zip([(0, 0), (0, 1), (1, 0), (1, 1)]) {
-                    self.values[*s as usize] += block * (w[p] * w[q]);
-                }
-                let f = nrm * (h * normal_rhs) - tangent * vp * (h * ct);
-                self.rhs[ends[0]] += f * w[0];
-                self.rhs[ends[1]] += f * w[1];
-            }
-            if !first {
-                // A correction: start it from zero.
+            if !first && !redo {
+                // A correction: start it from zero (a redone solve starts from its last answer).
                 self.dv.iter_mut().for_each(|d| *d = Vec3::zeros());
             }
-            iterations += self.solve(&model.pinned);
+            // A solve redone for contacts that joined is a local correction: it needs the
+            // residual only as small as the first solve left it (inexact Newton), not smaller
+            // by `tolerance` again.
+            let floor = if redo { first_target } else { 0.0 };
+            let (its, target) = self.solve(&model.pinned, floor);
+            iterations += its;
+            if first && !redo {
+                first_target = target;
+            }
             newton += 1;
             let mut largest = 0.0f64;
             for (v, dv) in self.velocity.iter_mut().zip(&self.dv) {
                 *v += dv;
                 largest = largest.max(dv.norm_squared());
             }
-            if newton >= self.newton_iterations
-                || largest.sqrt() * h <= self.newton_tolerance * model.shortest_edge
-            {
+            // Contacts the step ran into deeper than `DEEP` join the system, which is solved
+            // again with them (at most `CONTACT_PASSES` more solves a substep).
+            let mut met = 0;
+            if passes < CONTACT_PASSES {
+                self.predict(model, x0, v0, h);
+                met = self.contacts.add_path_contacts(
+                    env.colliders,
+                    model,
+                    x0,
+                    &self.x1,
+                    DEEP * model.shortest_edge,
+                );
+                passes += 1;
+            }
+            let converged = newton >= self.newton_iterations
+                || largest.sqrt() * h <= self.newton_tolerance * model.shortest_edge;
+            if met == 0 && converged {
                 break;
             }
+            // Converged but for the contacts: the same solve with the new set. Otherwise the
+            // next Newton iterate, with the new set.
+            redo = met > 0 && converged;
         }
         // Warm start of the next substep: this substep's whole Δv.
         self.dv
@@ -624,11 +694,81 @@ impl Solver for ImplicitEuler {
     }
 }
 
+/// `dst = src`, sizing `dst` on first use.
+fn copy_into<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
+    dst.clear();
+    dst.extend_from_slice(src);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::forces;
     use crate::solver::fixtures::curved_cases;
+
+    /// The path contacts behind the speculative ones: a strip 1 m long, stretched by 10 %, whose
+    /// ends (outside a 20 cm bar under its middle, 5 mm below it) are driven down at 3 m/s. At
+    /// rest, the middle predicts no contact; in one step of 10 ms the tension drags it into the
+    /// bar, and the solve redone with the contacts it ran into stops it on the bar: the strip
+    /// runs on from the bar's rim with a drop of 1.5 mm to the next particle. Fails if the path
+    /// contacts are not taken in or the solve is not redone: `resolve_contacts` then lifts the
+    /// particles over the bar back after the solve, and the drop there is 6.8 mm.
+    #[test]
+    fn a_step_that_runs_into_a_collider_is_solved_again_with_it() {
+        use crate::collider::{Collider, ColliderShape};
+        use crate::material::Material;
+        use crate::model::ClothModel;
+        let mesh = crate::mesh::sheet(20, 2, |u, v| Vec3::new(u - 0.5, 1.0, 0.1 * v - 0.05));
+        let ends: Vec<u32> = (0..mesh.positions.len() as u32)
+            .filter(|&i| mesh.positions[i as usize].x.abs() > 0.499)
+            .collect();
+        let model = ClothModel::new(&mesh, &Material::cotton(), &ends, Default::default()).unwrap();
+        let bar = Collider::new(
+            "bar",
+            ColliderShape::Box {
+                half_extents: Vec3::new(0.1, 0.05, 0.5),
+            },
+            Vec3::new(0.0, 1.0 - 0.005 - 0.05, 0.0),
+            Vec3::zeros(),
+        );
+        let gap = model.material.thickness + bar.thickness;
+        assert!(gap < 0.004, "the strip starts outside the gap");
+        let env = Environment {
+            gravity: Vec3::new(0.0, -9.81, 0.0),
+            colliders: std::slice::from_ref(&bar),
+            air: crate::Air::vacuum(),
+            coupling: None,
+        };
+        let mut state = ClothState::at_rest(&model);
+        for p in &mut state.positions {
+            p.x *= 1.1;
+        }
+        for &i in &ends {
+            state.velocities[i as usize] = Vec3::new(0.0, -3.0, 0.0);
+        }
+        let mut solver = ImplicitEuler::new(&model, 1e-6, 1000, 1, 1e-3);
+        let stats = solver.step(&model, &mut state, &env, 0.01);
+        assert_eq!(
+            stats.newton_iterations, 2,
+            "solved once, then again with the contacts"
+        );
+        let top = 1.0 - 0.005;
+        let height = |x: f64| {
+            let i = (0..state.positions.len())
+                .find(|&i| (state.positions[i].x - x).abs() < 1e-6 && state.positions[i].z < -0.04)
+                .unwrap();
+            state.positions[i].y
+        };
+        // Particles at x = 0, ±0.055 are over the bar; ±0.11 just past its rims (±0.1).
+        for x in [-0.055, 0.0, 0.055] {
+            let y = height(x);
+            assert!((y - (top + gap)).abs() < 1e-3, "{x}: {y} off the bar");
+        }
+        for side in [-1.0, 1.0] {
+            let drop = height(0.055 * side) - height(0.11 * side);
+            assert!(drop > 0.0 && drop < 0.003, "drop at the rim {drop}");
+        }
+    }
 
     /// The matrix the implicit solver assembles is the exact stiffness K = −∂f/∂x where its
     /// dropped terms vanish (`curved_cases`; for plates, a majorant of it, see below): K v is
