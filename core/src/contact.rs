@@ -39,6 +39,8 @@ pub struct Contacts {
     distance: Vec<f64>,
     distance_normal: Vec<Vec3>,
     best: Vec<(f64, Vec3, f64, u32)>,
+    /// Scratch per particle for `add_path_contacts`: whether it is in contact already.
+    touching: Vec<bool>,
 }
 
 /// Contacts at a point inside an edge: mesh edge `edge` (an index into `ClothModel::edges`), at
@@ -260,7 +262,9 @@ impl Contacts {
             return 0;
         }
         let n = x0.len();
-        let mut touching = vec![false; n];
+        let mut touching = std::mem::take(&mut self.touching);
+        touching.clear();
+        touching.resize(n, false);
         for &i in &self.particle {
             touching[i as usize] = true;
         }
@@ -297,6 +301,7 @@ impl Contacts {
                 self.surface_velocity.push(c.velocity_at(&x1[i]));
             }
         }
+        self.touching = touching;
         met
     }
 
