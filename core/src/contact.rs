@@ -134,8 +134,8 @@ impl Contacts {
     /// `collider::resolve_contacts` after it, where the springs around it cannot answer (the
     /// rim spike at impact). The spring is linear in x₁: it pushes once the step has closed that
     /// distance, and pulls, for that one substep, a particle the solve stops short of the surface
-    /// (releasing those and solving again, an active set, cost 1.6–3× the CG work on the
-    /// tablecloth for no lower strain: `docs/measurements.md`).
+    /// (releasing those and solving again, an active set, cost 1.2–2.7× the CG work on the
+    /// tablecloth, and a higher peak strain at N = 80: `docs/measurements.md`).
     pub fn find_ahead(
         &mut self,
         colliders: &[Collider],
