@@ -429,7 +429,7 @@ fn cusick_specimen(
     let smooth: Vec<f64> = (0..360)
         .map(|k| {
             (-2i32..=2)
-                .map(|d| profile[(k as i32 + d).rem_euclid(360) as usize])
+                .map(|d| profile[(k + d).rem_euclid(360) as usize])
                 .fold(0.0, f64::max)
         })
         .collect();

@@ -417,7 +417,7 @@ fn an_unstable_bake_leaves_every_file_valid_and_consistent() {
         .expect("the error is the instability")
         .clone();
     let held = unstable.frame; // frames 0..held−1 were written
-    assert!(held >= 1 && held < 30, "unstable at frame {held}");
+    assert!((1..30).contains(&held), "unstable at frame {held}");
     let pc2 = caches::read(&out.join("tablecloth.pc2"), 25.0).unwrap();
     assert_eq!(
         pc2.frames.len(),

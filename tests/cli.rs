@@ -148,7 +148,7 @@ fn an_unstable_bake_reports_frame_cause_and_remedy() {
     assert_eq!(last["event"], "error");
     let unstable = &last["unstable"];
     let frame = unstable["frame"].as_u64().unwrap();
-    assert!(frame >= 1 && frame <= 20);
+    assert!((1..=20).contains(&frame));
     // Every frame before it was reported, in order.
     let frames: Vec<u64> = lines
         .iter()

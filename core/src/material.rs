@@ -156,7 +156,10 @@ impl Curve {
                 if x[0] != 0.0 || y[0] != 0.0 {
                     return Err("must start at the origin (0, 0)".into());
                 }
-                if x.windows(2).any(|w| !(w[1] > w[0])) {
+                // (Written so that NaN fails too.)
+                if x.windows(2)
+                    .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+                {
                     return Err("points must be in increasing order".into());
                 }
                 Curve::Points {

@@ -65,7 +65,7 @@ struct Bin {
 
 impl Bin {
     fn align(&mut self) {
-        while self.bytes.len() % 4 != 0 {
+        while !self.bytes.len().is_multiple_of(4) {
             self.bytes.push(0);
         }
     }
@@ -298,7 +298,7 @@ fn write_glb(path: &Path, gltf: &Value, mut bin: Vec<u8>) -> Result<(), ExportEr
     while text.len() % 4 != 0 {
         text.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + text.len() as u64 + 8 + bin.len() as u64;
@@ -467,6 +467,7 @@ fn mime_type(uri: &str) -> Option<&'static str> {
 /// animation drives the cloth nodes' weights (replacing weight channels they had). `frames` are
 /// in the importer's file order and space; `frames[0]` is the rest pose. `place`, if given, is
 /// the column-major matrix of the output's up axis and scale, put above the scene's roots.
+#[allow(clippy::too_many_arguments)]
 pub fn write_into(
     path: &Path,
     layout: &GltfLayout,
@@ -512,7 +513,7 @@ pub fn write_into(
     };
     let mut offsets = Vec::new();
     for b in &raw.buffers {
-        while bin.bytes.len() % 16 != 0 {
+        while !bin.bytes.len().is_multiple_of(16) {
             bin.bytes.push(0);
         }
         offsets.push(bin.bytes.len());

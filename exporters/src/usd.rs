@@ -228,13 +228,16 @@ impl UsdWriter {
 
 /// The time-sampled points of a stage written by `UsdWriter` (weft's own reader, for round
 /// trips; real USD readers are checked in CI): (time code, points) per sample.
-pub fn read_points(path: &Path) -> Result<Vec<(usize, Vec<[f32; 3]>)>, ExportError> {
+pub fn read_points(path: &Path) -> Result<PointSamples, ExportError> {
     let text = std::fs::read_to_string(path).map_err(|e| ExportError::io(path, e))?;
     parse_points(path, &text)
 }
 
+/// (time code, points) per time sample.
+pub type PointSamples = Vec<(usize, Vec<[f32; 3]>)>;
+
 /// `read_points` on a stage's text (`path` names it in errors).
-pub fn parse_points(path: &Path, text: &str) -> Result<Vec<(usize, Vec<[f32; 3]>)>, ExportError> {
+pub fn parse_points(path: &Path, text: &str) -> Result<PointSamples, ExportError> {
     let start = text
         .find("points.timeSamples = {")
         .ok_or_else(|| ExportError::format(path, "no time-sampled points"))?;
@@ -275,34 +278,6 @@ pub fn parse_points(path: &Path, text: &str) -> Result<Vec<(usize, Vec<[f32; 3]>
         path,
         "the points' time samples are not closed (truncated?)",
     ))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn round_trip_exact_in_float32() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("c.usda");
-        let faces = vec![vec![0, 1, 2]];
-        let mut w = UsdWriter::create(&path, "my cloth", 3, &faces, 25.0, 0, 1, "y", 1.0).unwrap();
-        let a = [
-            [0.1f32, 1.0 / 3.0, -2.5e-7],
-            [1.0, 0.0, 0.0],
-            [0.0, 0.0, 1.0],
-        ];
-        w.write_frame(0, &a).unwrap();
-        w.write_frame(1, &[[0.5, 0.5, 0.5]; 3]).unwrap();
-        assert!(w.write_frame(2, &[[f32::NAN, 0.0, 0.0]; 3]).is_err());
-        w.finish().unwrap();
-        let s = read_points(&path).unwrap();
-        assert_eq!(s, vec![(0, a.to_vec()), (1, vec![[0.5; 3]; 3])]);
-        let text = std::fs::read_to_string(&path).unwrap();
-        assert!(
-            text.contains("def Xform \"my_cloth\"") && text.contains("timeCodesPerSecond = 25")
-        );
-    }
 }
 
 /// Writes rigid bodies as a stage of their own (`bodies.usda`): an `Xform` per body with its
@@ -387,4 +362,32 @@ pub fn write_bodies(
     }
     text.push_str("}\n");
     crate::write_atomically(path, |w| w.write_all(text.as_bytes()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_exact_in_float32() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.usda");
+        let faces = vec![vec![0, 1, 2]];
+        let mut w = UsdWriter::create(&path, "my cloth", 3, &faces, 25.0, 0, 1, "y", 1.0).unwrap();
+        let a = [
+            [0.1f32, 1.0 / 3.0, -2.5e-7],
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        w.write_frame(0, &a).unwrap();
+        w.write_frame(1, &[[0.5, 0.5, 0.5]; 3]).unwrap();
+        assert!(w.write_frame(2, &[[f32::NAN, 0.0, 0.0]; 3]).is_err());
+        w.finish().unwrap();
+        let s = read_points(&path).unwrap();
+        assert_eq!(s, vec![(0, a.to_vec()), (1, vec![[0.5; 3]; 3])]);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.contains("def Xform \"my_cloth\"") && text.contains("timeCodesPerSecond = 25")
+        );
+    }
 }

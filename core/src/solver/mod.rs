@@ -46,6 +46,7 @@ pub struct Coupling<'a> {
 ///   its normal (what lifts a flag and flutters it);
 /// - `formula-17`: the seed's Formula 17, F = C₃ A |n·U| U with U = −u and C₃ = ½ ρ C_d: drag
 ///   along the relative wind, proportional to the area it sees (plus η A (u·n) n).
+///
 /// `density = 0` and `viscosity = 0` is vacuum. A large η settles a scene to its static
 /// equilibrium quickly without changing that equilibrium (dynamic relaxation).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
