@@ -10,7 +10,21 @@ use weft_exporters::pc2::Pc2Writer;
 use weft_exporters::usd::UsdWriter;
 use weft_exporters::{in_file_order, obj};
 
+use crate::checkpoint;
 use crate::scene::LoadedScene;
+
+/// The bodies' poses as the scene places them, before the first frame (what a fresh world's
+/// rapier bodies report: built from the same descriptions, so the same bits).
+fn poses_at_start(loaded: &LoadedScene) -> Vec<(Vec3, nalgebra::UnitQuaternion<f64>)> {
+    let w = world(loaded);
+    let b = w.bodies.as_ref().expect("a scene with bodies");
+    (0..b.len())
+        .map(|k| {
+            let (x, r) = b.pose(k);
+            (x, nalgebra::UnitQuaternion::from_scaled_axis(r))
+        })
+        .collect()
+}
 
 /// Builds the world of a loaded scene.
 pub fn world(loaded: &LoadedScene) -> World {
@@ -225,6 +239,11 @@ pub struct BakeReport {
     pub peak_strain: f64,
     /// Largest particle speed at the last frame, m/s (a cloth at rest is near 0).
     pub final_max_speed: f64,
+    /// Checkpoints written, and the wall time they took (journal flushes included), s.
+    pub checkpoints: usize,
+    pub checkpoint_s: f64,
+    /// The frame the bake resumed after (0: it started from the rest pose).
+    pub resumed_after: usize,
 }
 
 /// One cache of one cloth, written frame by frame (frame 0 is the rest pose).
@@ -436,12 +455,26 @@ fn write_frame(
 pub fn bake(
     loaded: &LoadedScene,
     out: &Path,
+    on_frame: impl FnMut(usize, &FrameStats),
+) -> Result<BakeReport> {
+    bake_with(loaded, out, &checkpoint::Options::default(), on_frame)
+}
+
+/// `bake`, checkpointing as `options` say, and with `options.resume` going on from the
+/// checkpoint in `out` (see `checkpoint`): the caches are then bit-identical to an uninterrupted
+/// bake's. `on_frame` is called for the frames simulated, not for those the journal replays.
+pub fn bake_with(
+    loaded: &LoadedScene,
+    out: &Path,
+    options: &checkpoint::Options,
     mut on_frame: impl FnMut(usize, &FrameStats),
 ) -> Result<BakeReport> {
     let started = std::time::Instant::now();
     let mut simulation = std::time::Duration::ZERO;
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
+    let mut world = world(loaded);
+    let (mut journal, resumed) = checkpoint::Journal::open(loaded, out, options, &mut world)?;
     let mut files = Vec::new();
     let mut sinks = Vec::new();
     for c in &loaded.cloths {
@@ -462,7 +495,6 @@ pub fn bake(
         .map(|c| &c.model.rest_positions[..])
         .collect();
     write_frame(loaded, &mut sinks, &rest, out, 0, 0.0)?;
-    let mut world = world(loaded);
     let frames = loaded.scene.frames;
     let dt = 1.0 / loaded.scene.fps;
     // Rigid bodies: their poses per frame (weft's frame), written at the end.
@@ -476,12 +508,36 @@ pub fn bake(
             })
             .collect::<Vec<_>>()
     };
-    if world.bodies.is_some() {
-        body_poses.push(poses(&world));
-    }
     let mut result = Ok(());
     let (mut peak_strain, mut final_max_speed) = (0.0f64, 0.0);
-    for frame in 1..=frames {
+    let mut first = 1;
+    if let Some(r) = resumed {
+        // The frames before the checkpoint, from the journal: the same input, so the same files.
+        if world.bodies.is_some() {
+            body_poses.push(poses_at_start(loaded));
+        }
+        (first, peak_strain, final_max_speed) = (r.frame + 1, r.peak_strain, r.final_max_speed);
+        for (k, f) in r.replay.into_iter().enumerate() {
+            let positions: Vec<&[Vec3]> = f.positions.iter().map(|p| &p[..]).collect();
+            let (frame, time) = (k + 1, ((k + 1) as f64 * dt) as f32);
+            if let Err(e) = write_frame(loaded, &mut sinks, &positions, out, frame, time) {
+                result = Err(e.context(format!("writing frame {frame} again failed")));
+                first = frames + 1;
+                break;
+            }
+            if !f.poses.is_empty() {
+                body_poses.push(f.poses);
+            }
+        }
+        eprintln!(
+            "weft: resumed after frame {} from {}",
+            r.frame,
+            out.join(checkpoint::FOLDER).display()
+        );
+    } else if world.bodies.is_some() {
+        body_poses.push(poses(&world));
+    }
+    for frame in first..=frames {
         let step = std::time::Instant::now();
         let stepped = world.step_frame(dt);
         simulation += step.elapsed();
@@ -517,6 +573,14 @@ pub fn bake(
             )));
             break;
         }
+        if let Some(j) = &mut journal {
+            let pose = body_poses.last().filter(|_| world.bodies.is_some());
+            let pose = pose.map_or(&[][..], |p| &p[..]);
+            if let Err(e) = j.frame(&world, frame, pose, peak_strain, final_max_speed) {
+                result = Err(e.context(format!("frames 0–{frame} were written and are valid")));
+                break;
+            }
+        }
         on_frame(frame, &stats);
     }
     let placed = body_tracks(loaded, &body_poses, true);
@@ -530,6 +594,7 @@ pub fn bake(
     // Every cache still open is completed, whatever stopped the bake; the first error is kept.
     for (c, cloth_sinks) in loaded.cloths.iter().zip(sinks) {
         for sink in cloth_sinks {
+            checkpoint::fault_point("finish");
             if let Err(e) = sink.finish(loaded, c, out, &end) {
                 if result.is_ok() {
                     result = Err(e);
@@ -576,6 +641,27 @@ pub fn bake(
         files.push(path);
     }
     let simulation_s = simulation.as_secs_f64();
+    let (checkpoints, checkpoint_s) = journal
+        .as_ref()
+        .map_or((0, 0.0), |j| (j.written, j.seconds));
+    match (result, journal) {
+        (Ok(()), Some(j)) => {
+            j.finish();
+            result = Ok(());
+        }
+        // Resuming an unstable bake would go unstable again: nothing to keep.
+        (Err(e), Some(j)) if e.downcast_ref::<weft_core::Unstable>().is_some() => {
+            j.finish();
+            result = Err(e);
+        }
+        (Err(e), Some(_)) => {
+            result = Err(e.context(format!(
+                "the bake can go on from its last checkpoint: run the same `weft bake` again with --resume (it is in {})",
+                out.join(checkpoint::FOLDER).display()
+            )));
+        }
+        (r, None) => result = r,
+    }
     result.map(|_| BakeReport {
         frames,
         files,
@@ -583,5 +669,8 @@ pub fn bake(
         writing_s: started.elapsed().as_secs_f64() - simulation_s,
         peak_strain,
         final_max_speed,
+        checkpoints,
+        checkpoint_s,
+        resumed_after: first - 1,
     })
 }

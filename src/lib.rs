@@ -7,6 +7,7 @@ pub mod bake;
 pub mod bench;
 pub mod caches;
 pub mod chart;
+pub mod checkpoint;
 pub mod demo;
 pub mod protocol;
 pub mod references;

@@ -262,6 +262,15 @@ struct BakeArgs {
     /// JSON object a line on stdout, errors included: the bake protocol, for hosts), `none`.
     #[arg(long, value_enum, default_value_t = Progress::Auto)]
     progress: Progress,
+    /// Go on from the last checkpoint in the output folder (after a kill, crash or full disk):
+    /// the caches come out bit-identical to an uninterrupted bake. The scene and every option
+    /// must be the same as the first time.
+    #[arg(long)]
+    resume: bool,
+    /// Write a checkpoint every this many frames (0: none, and no resuming); by default one
+    /// every 30 s of bake time.
+    #[arg(long)]
+    checkpoint_every: Option<usize>,
     #[command(flatten)]
     solver: SolverArgs,
 }
@@ -401,12 +410,23 @@ fn bake_command(a: BakeArgs) -> Result<()> {
         loaded.scene.output.formats = chosen;
     }
     // Solvers are built from the settings when the world is made, so overrides apply here.
+    let options = weft::checkpoint::Options {
+        every: match a.checkpoint_every {
+            None => weft::checkpoint::Every::Seconds(30.0),
+            Some(0) => weft::checkpoint::Every::Never,
+            Some(k) => weft::checkpoint::Every::Frames(k),
+        },
+        resume: a.resume,
+    };
+    if a.resume && options.every == weft::checkpoint::Every::Never {
+        bail!("--resume needs checkpoints: drop --checkpoint-every 0");
+    }
     let started = std::time::Instant::now();
     let frames = loaded.scene.frames;
     let report = match a.progress {
         Progress::Json => {
             weft::protocol::start(&loaded, &a.output);
-            let report = bake::bake(&loaded, &a.output, |frame, _| {
+            let report = bake::bake_with(&loaded, &a.output, &options, |frame, _| {
                 weft::protocol::frame(frame, frames, started.elapsed().as_secs_f64())
             })?;
             weft::protocol::done(&report, started.elapsed().as_secs_f64());
@@ -422,14 +442,24 @@ fn bake_command(a: BakeArgs) -> Result<()> {
                 .progress_chars("=> "),
             );
             bar.set_prefix("baking");
-            let report = bake::bake(&loaded, &a.output, |_, _| bar.inc(1));
+            let report = bake::bake_with(&loaded, &a.output, &options, |_, _| bar.inc(1));
             bar.finish_and_clear();
             report?
         }
-        Progress::Auto | Progress::None => bake::bake(&loaded, &a.output, |_, _| {})?,
+        Progress::Auto | Progress::None => {
+            bake::bake_with(&loaded, &a.output, &options, |_, _| {})?
+        }
+    };
+    let checkpoints = match report.checkpoints {
+        0 => String::new(),
+        k => format!(", {k} checkpoint(s) {:.2} s", report.checkpoint_s),
+    };
+    let resumed = match report.resumed_after {
+        0 => String::new(),
+        k => format!(", resumed after frame {k}"),
     };
     eprintln!(
-        "baked {} frames of {} cloth(s) in {:.2} s (simulation {:.2} s, writing {:.2} s) into {}",
+        "baked {} frames of {} cloth(s) in {:.2} s (simulation {:.2} s, writing {:.2} s{checkpoints}{resumed}) into {}",
         report.frames,
         loaded.cloths.len(),
         started.elapsed().as_secs_f64(),

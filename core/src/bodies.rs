@@ -39,6 +39,15 @@ pub struct BodyDesc {
     pub dynamic: bool,
 }
 
+/// The bodies' state in a checkpoint.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct BodiesCheckpoint {
+    /// The rapier world, serialised by rapier (postcard).
+    pub world: Vec<u8>,
+    pub steps: usize,
+    pub received: Vec<[f64; 3]>,
+}
+
 /// The bodies and their rapier world.
 pub struct Bodies {
     world: PhysicsWorld,
@@ -149,6 +158,31 @@ impl Bodies {
 
     pub fn len(&self) -> usize {
         self.handles.len()
+    }
+
+    /// The rapier world and the counters, for a checkpoint (rapier's own serialisation: every
+    /// body, contact manifold and warm-start impulse, so the next step is the same bits).
+    pub fn checkpoint(&self) -> Result<BodiesCheckpoint, String> {
+        Ok(BodiesCheckpoint {
+            world: postcard::to_stdvec(&self.world)
+                .map_err(|e| format!("cannot serialise the rigid bodies: {e}"))?,
+            steps: self.steps,
+            received: self.received.iter().map(|&v| v.into()).collect(),
+        })
+    }
+
+    /// Puts back what `checkpoint` gave; the scene must have built the same bodies.
+    pub fn restore(&mut self, c: BodiesCheckpoint) -> Result<(), String> {
+        let world: PhysicsWorld = postcard::from_bytes(&c.world)
+            .map_err(|e| format!("the checkpoint's rigid bodies do not read: {e}"))?;
+        if c.received.len() != self.received.len() || world.bodies.len() != self.world.bodies.len()
+        {
+            return Err("the checkpoint's rigid bodies are not this scene's".into());
+        }
+        self.world = world;
+        self.steps = c.steps;
+        self.received = c.received.into_iter().map(Vec3::from).collect();
+        Ok(())
     }
 
     pub fn is_empty(&self) -> bool {

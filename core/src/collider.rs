@@ -90,11 +90,22 @@ pub fn bracket<K>(keys: &[K], time: impl Fn(&K) -> f64, t: f64) -> (usize, usize
     (after - 1, after, ((t - ta) / (tb - ta)).clamp(0.0, 1.0))
 }
 
-#[derive(Clone)]
+/// A collider's pose and motion, exactly (see `Collider::motion`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ColliderMotion {
+    pub translation: [f64; 3],
+    pub rotation: [f64; 3],
+    /// The pose at the substep's start as parry holds it: translation and quaternion (x, y, z, w).
+    pub previous: ([f32; 3], [f32; 4]),
+    pub linear_velocity: [f64; 3],
+    pub angular_velocity: [f64; 3],
+}
+
 /// A collider: a shape placed at `translation` with rotation `rotation` (axis × angle, rad). One
 /// that moves (a keyframed `track`, or a rigid `body`) also knows where it was at the start of
 /// the substep and its velocity, so contact acts on the cloth's velocity relative to its surface
 /// and the continuous pass follows the motion of both.
+#[derive(Clone)]
 pub struct Collider {
     pub name: String,
     pub shape: ColliderShape,
@@ -198,6 +209,39 @@ impl Collider {
         self.translation = translation;
         self.rotation = rotation;
         self.pose = Pose::new(to_parry(&translation), to_parry(&rotation));
+        self.aabb = self
+            .parry
+            .compute_aabb(&self.previous_pose)
+            .merged(&self.parry.compute_aabb(&self.pose));
+    }
+
+    /// Where the collider is and how it moves, for a checkpoint.
+    pub fn motion(&self) -> ColliderMotion {
+        let pose = |p: &Pose| {
+            let (t, q) = (p.translation, p.rotation);
+            ([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+        };
+        ColliderMotion {
+            translation: self.translation.into(),
+            rotation: self.rotation.into(),
+            previous: pose(&self.previous_pose),
+            linear_velocity: self.linear_velocity.into(),
+            angular_velocity: self.angular_velocity.into(),
+        }
+    }
+
+    /// Puts back what `motion` gave (the bounds follow from the two poses).
+    pub fn set_motion(&mut self, m: &ColliderMotion) {
+        self.translation = Vec3::from(m.translation);
+        self.rotation = Vec3::from(m.rotation);
+        self.linear_velocity = Vec3::from(m.linear_velocity);
+        self.angular_velocity = Vec3::from(m.angular_velocity);
+        self.pose = Pose::new(to_parry(&self.translation), to_parry(&self.rotation));
+        let (t, q) = m.previous;
+        self.previous_pose = Pose::from_parts(
+            glam::Vec3::from(t),
+            glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]),
+        );
         self.aabb = self
             .parry
             .compute_aabb(&self.previous_pose)

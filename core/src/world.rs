@@ -91,6 +91,31 @@ struct Attachment {
     velocity: Vec3,
 }
 
+/// Everything about a world that changes as it steps, exactly: with the scene it was built from,
+/// enough to go on bit for bit (see `World::checkpoint`).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+pub struct WorldCheckpoint {
+    pub frame: usize,
+    pub time: f64,
+    pub air_time: f64,
+    pub wind: [f64; 3],
+    pub cloths: Vec<ClothCheckpoint>,
+    /// Per collider: its motion, where it moves (keyframed or a body's).
+    pub colliders: Vec<Option<crate::collider::ColliderMotion>>,
+    pub bodies: Option<crate::bodies::BodiesCheckpoint>,
+    /// Per attachment: the carried particle's velocity at the last substep.
+    pub attachments: Vec<[f64; 3]>,
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ClothCheckpoint {
+    pub name: String,
+    pub positions: Vec<[f64; 3]>,
+    pub velocities: Vec<[f64; 3]>,
+    pub solver: crate::solver::Carried,
+    pub self_collision_pairs: Option<usize>,
+}
+
 pub struct World {
     pub cloths: Vec<Cloth>,
     pub colliders: Vec<Collider>,
@@ -241,6 +266,98 @@ impl World {
             moved += b.len();
         }
         moved
+    }
+
+    /// The world's changing state, for a checkpoint; an error names a solver that cannot be
+    /// restored bit for bit.
+    pub fn checkpoint(&self) -> Result<WorldCheckpoint, String> {
+        let arrays = |v: &[Vec3]| v.iter().map(|&x| x.into()).collect();
+        let cloths = self
+            .cloths
+            .iter()
+            .map(|c| {
+                let solver = c.solver.carried().ok_or_else(|| {
+                    format!(
+                        "the {} solver cannot resume a bake (it keeps state a checkpoint does not hold)",
+                        c.solver.name()
+                    )
+                })?;
+                Ok(ClothCheckpoint {
+                    name: c.name.clone(),
+                    positions: arrays(&c.state.positions),
+                    velocities: arrays(&c.state.velocities),
+                    solver,
+                    self_collision_pairs: c.self_collision.as_ref().map(|s| s.pairs),
+                })
+            })
+            .collect::<Result<_, String>>()?;
+        Ok(WorldCheckpoint {
+            frame: self.frame,
+            time: self.time,
+            air_time: self.air.time,
+            wind: self.air.wind,
+            cloths,
+            colliders: self
+                .colliders
+                .iter()
+                .map(|c| (c.track.is_some() || c.body.is_some()).then(|| c.motion()))
+                .collect(),
+            bodies: self.bodies.as_ref().map(|b| b.checkpoint()).transpose()?,
+            attachments: self.attachments.iter().map(|a| a.velocity.into()).collect(),
+        })
+    }
+
+    /// Puts back a checkpoint of a world built from the same scene.
+    pub fn restore(&mut self, c: WorldCheckpoint) -> Result<(), String> {
+        let differs = |what: &str| Err(format!("the checkpoint's {what} are not this scene's"));
+        if c.cloths.len() != self.cloths.len() {
+            return differs("cloths");
+        }
+        if c.colliders.len() != self.colliders.len() {
+            return differs("colliders");
+        }
+        if c.attachments.len() != self.attachments.len() {
+            return differs("attachments");
+        }
+        for (cloth, saved) in self.cloths.iter().zip(&c.cloths) {
+            if cloth.name != saved.name
+                || saved.positions.len() != cloth.state.positions.len()
+                || saved.velocities.len() != cloth.state.velocities.len()
+            {
+                return differs("cloths");
+            }
+        }
+        match (&mut self.bodies, c.bodies) {
+            (Some(b), Some(saved)) => b.restore(saved)?,
+            (None, None) => {}
+            _ => return differs("rigid bodies"),
+        }
+        for (cloth, saved) in self.cloths.iter_mut().zip(c.cloths) {
+            for (x, s) in cloth.state.positions.iter_mut().zip(&saved.positions) {
+                *x = Vec3::from(*s);
+            }
+            for (v, s) in cloth.state.velocities.iter_mut().zip(&saved.velocities) {
+                *v = Vec3::from(*s);
+            }
+            cloth.solver.restore(&saved.solver);
+            if let (Some(sc), Some(pairs)) = (&mut cloth.self_collision, saved.self_collision_pairs)
+            {
+                sc.pairs = pairs;
+            }
+        }
+        for (collider, motion) in self.colliders.iter_mut().zip(&c.colliders) {
+            if let Some(m) = motion {
+                collider.set_motion(m);
+            }
+        }
+        for (a, v) in self.attachments.iter_mut().zip(&c.attachments) {
+            a.velocity = Vec3::from(*v);
+        }
+        self.frame = c.frame;
+        self.time = c.time;
+        self.air.time = c.air_time;
+        self.air.wind = c.wind;
+        Ok(())
     }
 
     pub fn add_cloth(&mut self, name: impl Into<String>, model: ClothModel) {

@@ -489,6 +489,15 @@ impl Solver for ImplicitEuler {
         "implicit"
     }
 
+    /// The warm start: the last substep's Δv.
+    fn carried(&self) -> Option<super::Carried> {
+        Some(super::Carried::of(&[&self.dv], &[]))
+    }
+
+    fn restore(&mut self, carried: &super::Carried) {
+        carried.vector_into(0, &mut self.dv);
+    }
+
     fn step(
         &mut self,
         model: &ClothModel,

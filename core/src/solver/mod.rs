@@ -255,6 +255,41 @@ pub trait Solver: Send {
         env: &Environment,
         dt: f64,
     ) -> StepStats;
+    /// What of this solver's scratch carries from one substep into the next (a warm start), for
+    /// a checkpoint; `None` where the solver cannot be restored bit for bit.
+    fn carried(&self) -> Option<Carried> {
+        Some(Carried::default())
+    }
+    /// Puts back what `carried` gave.
+    fn restore(&mut self, _carried: &Carried) {}
+}
+
+/// A solver's state that outlives a substep, as plain numbers (see `Solver::carried`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Carried {
+    pub vectors: Vec<Vec<[f64; 3]>>,
+    pub scalars: Vec<f64>,
+}
+
+impl Carried {
+    pub fn of(vectors: &[&[Vec3]], scalars: &[f64]) -> Self {
+        Carried {
+            vectors: vectors
+                .iter()
+                .map(|v| v.iter().map(|x| [x.x, x.y, x.z]).collect())
+                .collect(),
+            scalars: scalars.to_vec(),
+        }
+    }
+
+    /// Copies vector `k` into `out` (which keeps its length if the checkpoint's differs).
+    pub fn vector_into(&self, k: usize, out: &mut [Vec3]) {
+        if let Some(v) = self.vectors.get(k) {
+            for (o, x) in out.iter_mut().zip(v) {
+                *o = Vec3::from(*x);
+            }
+        }
+    }
 }
 
 /// The solver methods weft offers.

@@ -895,6 +895,11 @@ impl Solver for QuasiNewton {
         "quasi-newton"
     }
 
+    /// Not restorable: which particles the factor holds depends on every substep before.
+    fn carried(&self) -> Option<super::Carried> {
+        None
+    }
+
     fn step(
         &mut self,
         model: &ClothModel,

@@ -122,6 +122,11 @@ impl Solver for RapierCloth {
         "rapier"
     }
 
+    /// Not restorable: the cloth lives in rapier's own soft-body world.
+    fn carried(&self) -> Option<super::Carried> {
+        None
+    }
+
     fn step(
         &mut self,
         model: &ClothModel,

@@ -246,6 +246,16 @@ impl Solver for VertexBlockDescent {
         "vbd"
     }
 
+    /// The last substep's start velocities and length (the gravity the sweeps must undo).
+    fn carried(&self) -> Option<super::Carried> {
+        Some(super::Carried::of(&[&self.last_velocity], &[self.last_h]))
+    }
+
+    fn restore(&mut self, carried: &super::Carried) {
+        carried.vector_into(0, &mut self.last_velocity);
+        self.last_h = carried.scalars.first().copied().unwrap_or(0.0);
+    }
+
     fn step(
         &mut self,
         model: &ClothModel,
