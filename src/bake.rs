@@ -654,6 +654,10 @@ pub fn bake_with(
             j.finish();
             result = Err(e);
         }
+        (Err(e), Some(j)) if !j.has_checkpoint() => {
+            j.finish();
+            result = Err(e);
+        }
         (Err(e), Some(_)) => {
             result = Err(e.context(format!(
                 "the bake can go on from its last checkpoint: run the same `weft bake` again with --resume (it is in {})",

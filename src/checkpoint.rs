@@ -352,6 +352,11 @@ impl Journal {
         Ok(())
     }
 
+    /// Whether a checkpoint is on disk for this bake (one written, or the one it resumed from).
+    pub fn has_checkpoint(&self) -> bool {
+        self.last_frame > 0
+    }
+
     /// The bake is complete: the journal and checkpoint go.
     pub fn finish(mut self) {
         drop(self.writer.take());
