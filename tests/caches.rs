@@ -504,7 +504,10 @@ fn a_full_disk_stops_the_bake_naming_the_file_and_the_cause() {
         .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     // No checkpoint was due yet (one every 30 s): nothing to resume, no journal left.
-    assert!(!out.join(".weft-resume").exists(), "a journal without a checkpoint");
+    assert!(
+        !out.join(".weft-resume").exists(),
+        "a journal without a checkpoint"
+    );
     let usd = caches::read(&out.join("tablecloth.usda"), 25.0).unwrap();
     let mdd = caches::read(&out.join("tablecloth.mdd"), 25.0).unwrap();
     assert!(
