@@ -13,19 +13,6 @@ use weft_exporters::{in_file_order, obj};
 use crate::checkpoint;
 use crate::scene::LoadedScene;
 
-/// The bodies' poses as the scene places them, before the first frame (what a fresh world's
-/// rapier bodies report: built from the same descriptions, so the same bits).
-fn poses_at_start(loaded: &LoadedScene) -> Vec<(Vec3, nalgebra::UnitQuaternion<f64>)> {
-    let w = world(loaded);
-    let b = w.bodies.as_ref().expect("a scene with bodies");
-    (0..b.len())
-        .map(|k| {
-            let (x, r) = b.pose(k);
-            (x, nalgebra::UnitQuaternion::from_scaled_axis(r))
-        })
-        .collect()
-}
-
 /// Builds the world of a loaded scene.
 pub fn world(loaded: &LoadedScene) -> World {
     let s = &loaded.scene;
@@ -474,6 +461,21 @@ pub fn bake_with(
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     let mut world = world(loaded);
+    // Rigid bodies: their poses per frame (weft's frame), written at the end.
+    let poses = |world: &World| {
+        world.bodies.as_ref().map_or(Vec::new(), |b| {
+            (0..b.len())
+                .map(|k| {
+                    let (x, r) = b.pose(k);
+                    (x, nalgebra::UnitQuaternion::from_scaled_axis(r))
+                })
+                .collect::<Vec<_>>()
+        })
+    };
+    let mut body_poses: Vec<Vec<(Vec3, nalgebra::UnitQuaternion<f64>)>> = Vec::new();
+    if world.bodies.is_some() {
+        body_poses.push(poses(&world));
+    }
     let (mut journal, resumed) = checkpoint::Journal::open(loaded, out, options, &mut world)?;
     let mut files = Vec::new();
     let mut sinks = Vec::new();
@@ -497,25 +499,11 @@ pub fn bake_with(
     write_frame(loaded, &mut sinks, &rest, out, 0, 0.0)?;
     let frames = loaded.scene.frames;
     let dt = 1.0 / loaded.scene.fps;
-    // Rigid bodies: their poses per frame (weft's frame), written at the end.
-    let mut body_poses: Vec<Vec<(Vec3, nalgebra::UnitQuaternion<f64>)>> = Vec::new();
-    let poses = |world: &World| {
-        let b = world.bodies.as_ref().unwrap();
-        (0..b.len())
-            .map(|k| {
-                let (x, r) = b.pose(k);
-                (x, nalgebra::UnitQuaternion::from_scaled_axis(r))
-            })
-            .collect::<Vec<_>>()
-    };
     let mut result = Ok(());
     let (mut peak_strain, mut final_max_speed) = (0.0f64, 0.0);
     let mut first = 1;
     if let Some(r) = resumed {
         // The frames before the checkpoint, from the journal: the same input, so the same files.
-        if world.bodies.is_some() {
-            body_poses.push(poses_at_start(loaded));
-        }
         (first, peak_strain, final_max_speed) = (r.frame + 1, r.peak_strain, r.final_max_speed);
         for (k, f) in r.replay.into_iter().enumerate() {
             let positions: Vec<&[Vec3]> = f.positions.iter().map(|p| &p[..]).collect();
@@ -534,8 +522,6 @@ pub fn bake_with(
             r.frame,
             out.join(checkpoint::FOLDER).display()
         );
-    } else if world.bodies.is_some() {
-        body_poses.push(poses(&world));
     }
     for frame in first..=frames {
         let step = std::time::Instant::now();
