@@ -505,16 +505,23 @@ pub fn bake_with(
     if let Some(r) = resumed {
         // The frames before the checkpoint, from the journal: the same input, so the same files.
         (first, peak_strain, final_max_speed) = (r.frame + 1, r.peak_strain, r.final_max_speed);
-        for (k, f) in r.replay.into_iter().enumerate() {
-            let positions: Vec<&[Vec3]> = f.positions.iter().map(|p| &p[..]).collect();
-            let (frame, time) = (k + 1, ((k + 1) as f64 * dt) as f32);
-            if let Err(e) = write_frame(loaded, &mut sinks, &positions, out, frame, time) {
-                result = Err(e.context(format!("writing frame {frame} again failed")));
-                first = frames + 1;
-                break;
-            }
-            if !f.poses.is_empty() {
-                body_poses.push(f.poses);
+        let mut replay = r.replay;
+        for frame in 1..=r.frame {
+            let time = (frame as f64 * dt) as f32;
+            let written = replay.next_frame().and_then(|f| {
+                let f = f.expect("the journal holds every frame to the checkpoint");
+                let positions: Vec<&[Vec3]> = f.positions.iter().map(|p| &p[..]).collect();
+                write_frame(loaded, &mut sinks, &positions, out, frame, time)?;
+                Ok(f.poses)
+            });
+            match written {
+                Ok(poses) if !poses.is_empty() => body_poses.push(poses),
+                Ok(_) => {}
+                Err(e) => {
+                    result = Err(e.context(format!("writing frame {frame} again failed")));
+                    first = frames + 1;
+                    break;
+                }
             }
         }
         eprintln!(

@@ -74,7 +74,7 @@ pub struct Resumed {
     pub peak_strain: f64,
     pub final_max_speed: f64,
     /// Frames 1..=frame, to be written again.
-    pub replay: Vec<JournalFrame>,
+    pub replay: Replay,
 }
 
 /// One frame as the journal holds it.
@@ -211,7 +211,7 @@ impl Journal {
                             path.display()
                         );
                     }
-                    let frames = read_journal(&journal_path, record, cp.frame, &counts, bodies)?;
+                    let frames = Replay::open(&journal_path, record, cp.frame, &counts, bodies)?;
                     let frame = cp.frame;
                     world
                         .restore(cp.world)
@@ -364,37 +364,64 @@ impl Journal {
     }
 }
 
-/// Frames 1..=frames of the journal at `path`.
-fn read_journal(
-    path: &Path,
-    record: usize,
-    frames: usize,
-    counts: &[usize],
+/// The journal's frames 1..=K, read one at a time (a long bake's would not fit in memory).
+pub struct Replay {
+    file: std::io::BufReader<File>,
+    path: PathBuf,
+    buf: Vec<u8>,
+    counts: Vec<usize>,
     bodies: usize,
-) -> Result<Vec<JournalFrame>> {
-    let mut file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let len = file.metadata()?.len() as usize;
-    if len < frames * record {
-        bail!(
-            "{}: the journal holds {} frames where the checkpoint needs {frames}; bake without --resume to start over",
-            path.display(),
-            len / record.max(1)
-        );
+    left: usize,
+}
+
+impl Replay {
+    /// Frames 1..=frames of the journal at `path`, checked to be there.
+    fn open(
+        path: &Path,
+        record: usize,
+        frames: usize,
+        counts: &[usize],
+        bodies: usize,
+    ) -> Result<Replay> {
+        let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+        let len = file.metadata()?.len() as usize;
+        if len < frames * record {
+            bail!(
+                "{}: the journal holds {} frames where the checkpoint needs {frames}; bake without --resume to start over",
+                path.display(),
+                len / record.max(1)
+            );
+        }
+        Ok(Replay {
+            file: std::io::BufReader::new(file),
+            path: path.to_path_buf(),
+            buf: vec![0u8; record],
+            counts: counts.to_vec(),
+            bodies,
+            left: frames,
+        })
     }
-    let mut buf = vec![0u8; record];
-    let mut out = Vec::with_capacity(frames);
-    for _ in 0..frames {
-        file.read_exact(&mut buf)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let mut values = buf
+
+    /// The next frame, or `None` after the checkpoint's.
+    pub fn next_frame(&mut self) -> Result<Option<JournalFrame>> {
+        if self.left == 0 {
+            return Ok(None);
+        }
+        self.left -= 1;
+        self.file
+            .read_exact(&mut self.buf)
+            .with_context(|| format!("cannot read {}", self.path.display()))?;
+        let mut values = self
+            .buf
             .chunks_exact(8)
             .map(|b| f64::from_le_bytes(b.try_into().unwrap()));
         let mut next = || values.next().unwrap();
-        let positions = counts
+        let positions = self
+            .counts
             .iter()
             .map(|&n| (0..n).map(|_| Vec3::new(next(), next(), next())).collect())
             .collect();
-        let poses = (0..bodies)
+        let poses = (0..self.bodies)
             .map(|_| {
                 let x = Vec3::new(next(), next(), next());
                 let (i, j, k, w) = (next(), next(), next(), next());
@@ -403,9 +430,8 @@ fn read_journal(
                 (x, q)
             })
             .collect();
-        out.push(JournalFrame { positions, poses });
+        Ok(Some(JournalFrame { positions, poses }))
     }
-    Ok(out)
 }
 
 /// Removes the temporary files (`NAME.PID[.PART].tmp`) a killed bake left in `out` and its OBJ folders.
