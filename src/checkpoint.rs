@@ -132,11 +132,12 @@ fn fingerprint(loaded: &LoadedScene) -> u64 {
 pub struct Journal {
     folder: PathBuf,
     writer: Option<BufWriter<File>>,
-    record: usize,
     fingerprint: u64,
     every: Every,
     last: std::time::Instant,
     last_frame: usize,
+    /// One frame's record, reused.
+    scratch: Vec<u8>,
     /// Checkpoints written, and the wall time they took, s.
     pub written: usize,
     pub seconds: f64,
@@ -181,7 +182,7 @@ impl Journal {
         // A world whose solver cannot be restored gets no journal (and cannot resume).
         let unrestorable = match options.every {
             Every::Never => None,
-            _ => world.checkpoint().err(),
+            _ => world.resumable().err(),
         };
         if let (true, Some(e)) = (options.resume, &unrestorable) {
             bail!("--resume: {e}; bake without --resume");
@@ -264,11 +265,11 @@ impl Journal {
             Some(Journal {
                 folder,
                 writer: Some(writer),
-                record,
                 fingerprint,
                 every: options.every,
                 last: std::time::Instant::now(),
                 last_frame: frames,
+                scratch: Vec::with_capacity(record),
                 written: 0,
                 seconds: 0.0,
             }),
@@ -288,7 +289,8 @@ impl Journal {
     ) -> Result<()> {
         let path = self.folder.join("frames.bin");
         let w = self.writer.as_mut().expect("journal open");
-        let mut bytes = Vec::with_capacity(self.record);
+        let bytes = &mut self.scratch;
+        bytes.clear();
         for c in &world.cloths {
             for p in &c.state.positions {
                 for k in 0..3 {
@@ -301,7 +303,7 @@ impl Journal {
                 bytes.extend_from_slice(&v.to_le_bytes());
             }
         }
-        w.write_all(&bytes)
+        w.write_all(bytes)
             .with_context(|| format!("cannot write {}", path.display()))?;
         fault("frame", frame);
         let due = match self.every {

@@ -35,6 +35,13 @@ impl Cloth {
     }
 }
 
+fn unrestorable(c: &Cloth) -> String {
+    format!(
+        "the {} solver cannot resume a bake (it keeps state a checkpoint does not hold)",
+        c.solver.name()
+    )
+}
+
 /// Where a bake is judged to have gone unstable.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StabilityLimits {
@@ -276,12 +283,7 @@ impl World {
             .cloths
             .iter()
             .map(|c| {
-                let solver = c.solver.carried().ok_or_else(|| {
-                    format!(
-                        "the {} solver cannot resume a bake (it keeps state a checkpoint does not hold)",
-                        c.solver.name()
-                    )
-                })?;
+                let solver = c.solver.carried().ok_or_else(|| unrestorable(c))?;
                 Ok(ClothCheckpoint {
                     name: c.name.clone(),
                     positions: arrays(&c.state.positions),
@@ -305,6 +307,14 @@ impl World {
             bodies: self.bodies.as_ref().map(|b| b.checkpoint()).transpose()?,
             attachments: self.attachments.iter().map(|a| a.velocity.into()).collect(),
         })
+    }
+
+    /// Whether `checkpoint` can hold this world (every solver's state), without taking one.
+    pub fn resumable(&self) -> Result<(), String> {
+        match self.cloths.iter().find(|c| c.solver.carried().is_none()) {
+            Some(c) => Err(unrestorable(c)),
+            None => Ok(()),
+        }
     }
 
     /// Puts back a checkpoint of a world built from the same scene.
