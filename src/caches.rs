@@ -4,10 +4,7 @@
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use weft_exporters::mcc;
-use weft_exporters::mdd::{self, MddWriter};
-use weft_exporters::obj;
-use weft_exporters::pc2::{self, Pc2Writer};
+use weft_exporters::{mcc, mdd, pc2, CacheHeader, Format, Sample};
 
 /// Frames of positions with their times.
 #[derive(Clone, Debug, PartialEq)]
@@ -68,7 +65,7 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
             }
         }
         "glb" => {
-            let (times, frames) = weft_importers::gltf::read_morph_animation(path)?;
+            let (times, frames) = weft_exporters::gltf::read_morph_animation(path)?;
             Cache {
                 vertices: frames.first().map_or(0, |f| f.len()),
                 times,
@@ -83,103 +80,52 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
 }
 
 /// Writes `cache` as PC2 (`.pc2`; start frame and sample rate from its times at `fps`), MDD
-/// (`.mdd`) or, given the rest mesh's faces, a USD stage (`.usda`) or an OBJ per frame into a
-/// folder (a path without extension).
+/// (`.mdd`), a Maya cache (`.xml`) or, given the rest mesh's faces, a USD stage (`.usda`), a GLB
+/// (`.glb`) or an OBJ per frame into a folder (a path without extension).
 pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -> Result<()> {
-    match extension(path).as_str() {
-        "pc2" => {
-            let start = cache.times.first().map_or(0.0, |t| *t as f64 * fps);
-            let rate = if cache.times.len() > 1 {
-                (cache.times[1] - cache.times[0]) as f64 * fps
-            } else {
-                1.0
-            };
-            let mut w = Pc2Writer::create(path, cache.vertices, start as f32, rate as f32)?;
-            for f in &cache.frames {
-                w.write_frame(f)?;
+    let Some(format) = Format::of_path(path) else {
+        bail!(
+            "{}: cannot write `.{}` (known: .pc2, .mdd, .xml (Maya cache), .usda, .glb, or a folder for an OBJ sequence)",
+            path.display(),
+            extension(path)
+        );
+    };
+    if format.needs_faces() && faces.is_none() {
+        bail!(
+            "{}: {} needs the rest mesh's faces: pass --rest MESH",
+            path.display(),
+            match format {
+                Format::Usd => "a USD stage",
+                Format::Gltf => "a glTF file",
+                _ => "an OBJ sequence",
             }
-            w.finish()?;
-        }
-        "mdd" => {
-            let mut w = MddWriter::create(path, cache.vertices)?;
-            for (t, f) in cache.times.iter().zip(&cache.frames) {
-                w.write_frame(*t, f)?;
-            }
-            w.finish()?;
-        }
-        "usda" => {
-            let faces =
-                faces.context("a USD stage needs the rest mesh's faces: pass --rest MESH")?;
-            let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
-            let codes: Vec<usize> = cache
-                .times
-                .iter()
-                .map(|t| (*t as f64 * fps).round() as usize)
-                .collect();
-            let mut w = weft_exporters::usd::UsdWriter::create(
-                path,
-                name,
-                cache.vertices,
-                faces,
-                fps,
-                codes.first().copied().unwrap_or(0),
-                codes.last().copied().unwrap_or(0),
-                "y",
-                1.0,
-            )?;
-            for (code, f) in codes.iter().zip(&cache.frames) {
-                w.write_frame(*code, f)?;
-            }
-            w.finish()?;
-        }
-        "xml" => {
-            let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
-            let start = cache.times.first().map_or(0.0, |t| *t as f64 * fps).round() as i64;
-            let mut w = mcc::MayaCacheWriter::create(
-                path,
-                name,
-                cache.vertices,
-                fps,
-                start,
-                cache.frames.len(),
-            )?;
-            for f in &cache.frames {
-                w.write_frame(f)?;
-            }
-            w.finish()?;
-        }
-        "glb" => {
-            let faces =
-                faces.context("a glTF file needs the rest mesh's faces: pass --rest MESH")?;
-            let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
-            let mesh = weft_exporters::gltf::NewMesh {
-                name,
-                faces,
-                weld: None,
-                uvs: None,
-            };
-            weft_exporters::gltf::write(path, &mesh, &cache.times, &cache.frames, &[])?;
-        }
-        "" => {
-            let faces =
-                faces.context("an OBJ sequence needs the rest mesh's faces: pass --rest MESH")?;
-            std::fs::create_dir_all(path)
-                .with_context(|| format!("cannot create {}", path.display()))?;
-            let stem = path.file_name().and_then(|n| n.to_str()).unwrap_or("frame");
-            for (k, f) in cache.frames.iter().enumerate() {
-                obj::write(
-                    &path.join(obj::frame_name(stem, k)),
-                    f,
-                    faces,
-                    &format!("frame {k}"),
-                )?;
-            }
-        }
-        other => bail!(
-            "{}: cannot write `.{other}` (known: .pc2, .mdd, .xml (Maya cache), .usda, .glb, or a folder for an OBJ sequence)",
-            path.display()
-        ),
+        );
     }
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create the folder {}", parent.display()))?;
+    }
+    let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
+    let frame_of = |t: f32| t as f64 * fps;
+    let header = CacheHeader {
+        faces,
+        start: cache.times.first().map_or(0.0, |t| frame_of(*t)),
+        step: match &cache.times[..] {
+            [a, b, ..] => (b - a) as f64 * fps,
+            _ => 1.0,
+        },
+        samples: cache.frames.len(),
+        ..CacheHeader::new(name, cache.vertices, fps)
+    };
+    let mut w = format.create(path, &header)?;
+    for (t, f) in cache.times.iter().zip(&cache.frames) {
+        let sample = Sample {
+            frame: frame_of(*t).round().max(0.0) as usize,
+            time: *t,
+        };
+        w.write_frame(sample, f)?;
+    }
+    w.finish(&[])?;
     Ok(())
 }
 

@@ -6,6 +6,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use weft::scene::{LoadedScene, Scene};
 use weft::{bake, bench, demo};
 use weft_core::Method;
+use weft_exporters::{Format, Up};
 
 /// `weft --version`: the version and the bake protocol that `--progress json` speaks.
 const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (protocol 1)");
@@ -31,9 +32,9 @@ enum Command {
     Chart(ChartArgs),
     /// Map where each solver is stable, inaccurate or explodes, over stiffness and time step.
     Stability(StabilityArgs),
-    /// Print what a cache (PC2, MDD) or a mesh (OBJ, glTF) holds.
+    /// Print what a cache (PC2, MDD, Maya cache, USD, glTF) or a mesh (OBJ, glTF) holds.
     Inspect(InspectArgs),
-    /// Turn one cache format into another (PC2, MDD, USD, or a folder of OBJ frames).
+    /// Turn one cache format into another (PC2, MDD, Maya cache, USD, glTF, or a folder of OBJ frames).
     Convert(ConvertArgs),
     /// List the material presets, or show one with its units and sources.
     Presets(PresetsArgs),
@@ -103,9 +104,9 @@ struct InspectArgs {
 
 #[derive(Args)]
 struct ConvertArgs {
-    /// The cache to read (.pc2, .mdd, .usda or .glb).
+    /// The cache to read (.pc2, .mdd, .xml (Maya cache), .usda or .glb).
     input: PathBuf,
-    /// The cache to write (.pc2, .mdd, .usda, .glb, or a folder name for an OBJ per frame).
+    /// The cache to write (.pc2, .mdd, .xml (Maya cache), .usda, .glb, or a folder name for an OBJ per frame; its folder is made).
     output: PathBuf,
     /// The rest mesh the cache plays on: its vertex count is checked, and its faces go into OBJ frames.
     #[arg(long)]
@@ -242,15 +243,15 @@ struct BakeArgs {
     /// Frames to simulate (overrides the scene).
     #[arg(long)]
     frames: Option<usize>,
-    /// Comma-separated cache formats (overrides the scene): pc2, mdd, mcc (Maya cache: NAME.xml + NAME.mcc), obj, obj-plain, usd, gltf, or all.
-    #[arg(long, value_delimiter = ',')]
-    format: Option<Vec<String>>,
+    /// Comma-separated cache formats (overrides the scene): pc2, mdd, mcc (Maya cache: NAME.xml + NAME.mcc), usd, gltf, obj, obj-plain, or all.
+    #[arg(long, value_delimiter = ',', value_parser = format_choice)]
+    format: Option<Vec<Vec<Format>>>,
     /// Folders of user presets (TOML) besides the built-in ones and the scene's.
     #[arg(long)]
     presets: Vec<PathBuf>,
     /// Up axis of the files written: y, or z for packages that want Z-up (overrides the scene).
-    #[arg(long, value_parser = ["y", "z"])]
-    up: Option<String>,
+    #[arg(long, value_enum)]
+    up: Option<Up>,
     /// Units per metre in the files written, e.g. 100 for centimetres (overrides the scene).
     #[arg(long)]
     scale: Option<f64>,
@@ -325,7 +326,7 @@ fn main() {
         if json {
             weft::protocol::error(&e);
         }
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", weft::protocol::message(&e));
         std::process::exit(1);
     }
 }
@@ -351,6 +352,17 @@ fn run(cli: Cli) -> Result<()> {
         Command::Convert(a) => convert_command(a),
         Command::Presets(a) => presets_command(a),
         Command::TestFabric(a) => test_fabric_command(a),
+    }
+}
+
+/// One item of `--format`: a format's name, or `all`.
+fn format_choice(s: &str) -> Result<Vec<Format>, String> {
+    match s {
+        "all" => Ok(Format::ALL.to_vec()),
+        s => s
+            .parse::<Format>()
+            .map(|f| vec![f])
+            .map_err(|e| format!("{e} or all")),
     }
 }
 
@@ -388,8 +400,8 @@ fn bake_command(a: BakeArgs) -> Result<()> {
     if let Some(f) = a.frames {
         loaded.scene.frames = f;
     }
-    if let Some(up) = &a.up {
-        loaded.scene.output.up = up.clone();
+    if let Some(up) = a.up {
+        loaded.scene.output.up = up;
     }
     if let Some(scale) = a.scale {
         if !(scale.is_finite() && scale > 0.0) {
@@ -398,16 +410,7 @@ fn bake_command(a: BakeArgs) -> Result<()> {
         loaded.scene.output.scale = scale;
     }
     if let Some(formats) = &a.format {
-        let known = weft::scene::FORMATS;
-        let mut chosen = Vec::new();
-        for f in formats {
-            match f.as_str() {
-                "all" => chosen.extend(known.iter().map(|k| k.to_string())),
-                f if known.contains(&f) => chosen.push(f.to_string()),
-                f => bail!("unknown --format `{f}` (known: {}, all)", known.join(", ")),
-            }
-        }
-        loaded.scene.output.formats = chosen;
+        loaded.scene.output.formats = formats.concat();
     }
     // Solvers are built from the settings when the world is made, so overrides apply here.
     let options = weft::checkpoint::Options {

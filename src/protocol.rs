@@ -68,11 +68,28 @@ pub fn done(report: &BakeReport, elapsed_s: f64) {
 }
 
 /// The last line of a bake that failed (bad input, a write error, an unstable simulation).
+/// An error and its causes, each once: a cause whose words its wrapper already says (an I/O
+/// error that names its file and repeats the system's message) is not said twice.
+pub fn message(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.contains(&part) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
+}
+
 pub fn error(e: &anyhow::Error) {
     let unstable = e
         .chain()
         .find_map(|c| c.downcast_ref::<weft_core::Unstable>());
-    let mut line = json!({ "event": "error", "message": format!("{e:#}") });
+    let mut line = json!({ "event": "error", "message": message(e) });
     if let Some(u) = unstable {
         line["unstable"] = json!({
             "frame": u.frame,

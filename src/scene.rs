@@ -9,6 +9,7 @@ use weft_core::solver::Air;
 use weft_core::{
     BendingModel, ClothModel, Collider, ColliderShape, Material, SolverSettings, Vec3,
 };
+use weft_exporters::{Format, Placement, Up};
 use weft_importers::ImportedMesh;
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -56,13 +57,7 @@ impl Scene {
     }
 }
 
-/// The cache formats a bake can write.
-pub const FORMATS: &[&str] = &["pc2", "mdd", "mcc", "obj", "usd", "gltf", "obj-plain"];
-
 mod defaults {
-    pub fn up() -> String {
-        "y".into()
-    }
     pub fn scale() -> f64 {
         1.0
     }
@@ -84,24 +79,22 @@ mod defaults {
     pub fn yes() -> bool {
         true
     }
-    pub fn formats() -> Vec<String> {
-        vec!["pc2".into(), "obj".into()]
+    pub fn formats() -> Vec<super::Format> {
+        vec![super::Format::Pc2, super::Format::Obj]
     }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
-    /// Cache formats besides the rest mesh: "pc2", "mdd", "mcc" (Maya geometry cache, `.xml`
-    /// with `.mcc`), "obj" (an OBJ per frame, textured as the input OBJ), "obj-plain" (positions
-    /// and faces only), "usd" (`.usda`), "gltf" (`.glb` with morph targets; the input glTF
-    /// itself, animated, when the cloth came from one).
+    /// Cache formats besides the rest mesh (`weft_exporters::Format`: pc2, mdd, mcc, usd,
+    /// gltf, obj, obj-plain).
     #[serde(default = "defaults::formats")]
-    pub formats: Vec<String>,
+    pub formats: Vec<Format>,
     /// The up axis of the files written: "y" (weft's own, glTF's, Maya's) or "z" (Blender's,
     /// 3ds Max's, Houdini's option): Z-up maps (x, y, z) to (x, −z, y).
-    #[serde(default = "defaults::up")]
-    pub up: String,
+    #[serde(default)]
+    pub up: Up,
     /// Units per metre in the files written (100 for centimetres).
     #[serde(default = "defaults::scale")]
     pub scale: f64,
@@ -111,36 +104,18 @@ impl Default for Output {
     fn default() -> Self {
         Output {
             formats: defaults::formats(),
-            up: defaults::up(),
+            up: Up::Y,
             scale: defaults::scale(),
         }
     }
 }
 
 impl Output {
-    /// A position as the files store it: scaled and turned to the chosen up axis.
-    pub fn place(&self, p: [f32; 3]) -> [f32; 3] {
-        let s = self.scale as f32;
-        if self.up == "z" {
-            [p[0] * s, -p[2] * s, p[1] * s]
-        } else {
-            [p[0] * s, p[1] * s, p[2] * s]
-        }
-    }
-
-    /// [`place`](Self::place) as a column-major 4×4 matrix, or `None` where it changes nothing.
-    pub fn matrix(&self) -> Option<[f64; 16]> {
-        let s = self.scale;
-        if self.up == "z" {
-            Some([
-                s, 0.0, 0.0, 0.0, 0.0, 0.0, s, 0.0, 0.0, -s, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-            ])
-        } else if s != 1.0 {
-            Some([
-                s, 0.0, 0.0, 0.0, 0.0, s, 0.0, 0.0, 0.0, 0.0, s, 0.0, 0.0, 0.0, 0.0, 1.0,
-            ])
-        } else {
-            None
+    /// How positions go into the files.
+    pub fn placement(&self) -> Placement {
+        Placement {
+            up: self.up,
+            scale: self.scale,
         }
     }
 }
@@ -597,13 +572,6 @@ impl Scene {
         if scene.cloths.is_empty() {
             bail!("{}: the scene has no [[cloth]]", file.display());
         }
-        if !matches!(scene.output.up.as_str(), "y" | "z") {
-            bail!(
-                "{}: [output] up = `{}` (known: \"y\", \"z\")",
-                file.display(),
-                scene.output.up
-            );
-        }
         if scene.wind_keys.windows(2).any(|w| w[1].time <= w[0].time) {
             bail!(
                 "{}: [[wind]] keys must be in increasing time",
@@ -616,15 +584,6 @@ impl Scene {
                 file.display(),
                 scene.output.scale
             );
-        }
-        for f in &scene.output.formats {
-            if !FORMATS.contains(&f.as_str()) {
-                bail!(
-                    "{}: unknown output format `{f}` (known: {})",
-                    file.display(),
-                    FORMATS.join(", ")
-                );
-            }
         }
         Ok(scene)
     }

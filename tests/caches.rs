@@ -9,7 +9,7 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
     let dir = tempfile::tempdir().unwrap();
     let mut loaded = demo::load("tablecloth", 6).unwrap();
     loaded.scene.frames = 4;
-    loaded.scene.output.formats = weft::scene::FORMATS.iter().map(|f| f.to_string()).collect();
+    loaded.scene.output.formats = weft_exporters::Format::ALL.to_vec();
     let out = dir.path().join("out");
     bake::bake(&loaded, &out, |_, _| {}).unwrap();
     let pc2 = caches::read(&out.join("tablecloth.pc2"), 25.0).unwrap();
@@ -110,9 +110,9 @@ fn up_axis_and_scale_apply_to_every_format() {
     let mut loaded = demo::load("tablecloth", 4).unwrap();
     loaded.scene.frames = 1;
     loaded.scene.output.formats = ["pc2", "mdd", "mcc", "usd", "gltf", "obj"]
-        .map(String::from)
+        .map(|f| f.parse().unwrap())
         .to_vec();
-    loaded.scene.output.up = "z".into();
+    loaded.scene.output.up = weft_exporters::Up::Z;
     loaded.scene.output.scale = 100.0;
     let out = dir.path().join("out");
     bake::bake(&loaded, &out, |_, _| {}).unwrap();
@@ -236,8 +236,8 @@ fn a_gltf_cloth_is_written_back_into_its_own_file() {
         let dir = tempfile::tempdir().unwrap();
         let mut loaded = weft::scene::Scene::load(&scene).unwrap();
         loaded.scene.frames = 5;
-        loaded.scene.output.formats = vec!["gltf".into(), "pc2".into()];
-        loaded.scene.output.up = up.into();
+        loaded.scene.output.formats = vec!["gltf".parse().unwrap(), "pc2".parse().unwrap()];
+        loaded.scene.output.up = up.parse().unwrap();
         loaded.scene.output.scale = scale;
         bake::bake(&loaded, dir.path(), |_, _| {}).unwrap();
         let glb = dir.path().join("cloth.glb");
@@ -301,7 +301,7 @@ fn bodies_are_written_as_animated_nodes() {
     let dir = tempfile::tempdir().unwrap();
     let mut loaded = demo::load("hammock", 8).unwrap();
     loaded.scene.frames = 12;
-    loaded.scene.output.formats = vec!["gltf".into(), "usd".into()];
+    loaded.scene.output.formats = vec!["gltf".parse().unwrap(), "usd".parse().unwrap()];
     bake::bake(&loaded, dir.path(), |_, _| {}).unwrap();
     let raw = weft_importers::gltf::read_raw(&dir.path().join("hammock.glb"))
         .unwrap()
@@ -343,8 +343,8 @@ fn bodies_follow_the_up_axis_and_scale() {
         let dir = tempfile::tempdir().unwrap();
         let mut loaded = demo::load("hammock", 6).unwrap();
         loaded.scene.frames = 3;
-        loaded.scene.output.formats = vec!["pc2".into()];
-        loaded.scene.output.up = up.into();
+        loaded.scene.output.formats = vec!["pc2".parse().unwrap()];
+        loaded.scene.output.up = up.parse().unwrap();
         loaded.scene.output.scale = scale;
         bake::bake(&loaded, dir.path(), |_, _| {}).unwrap();
         let text = std::fs::read_to_string(dir.path().join("bodies.json")).unwrap();
@@ -403,7 +403,7 @@ fn an_unstable_bake_leaves_every_file_valid_and_consistent() {
     let dir = tempfile::tempdir().unwrap();
     let mut loaded = demo::load("tablecloth", 8).unwrap();
     loaded.scene.frames = 30;
-    loaded.scene.output.formats = weft::scene::FORMATS.iter().map(|f| f.to_string()).collect();
+    loaded.scene.output.formats = weft_exporters::Format::ALL.to_vec();
     // Symplectic Euler at one 40 ms step a frame: far past its limit for cotton.
     loaded.scene.solver.method = weft_core::Method::Explicit;
     loaded.scene.solver.substeps = 1;
@@ -486,7 +486,11 @@ fn a_full_disk_stops_the_bake_naming_the_file_and_the_cause() {
     std::os::unix::fs::symlink("/dev/full", weft_exporters::temporary_path(&pc2)).unwrap();
     let mut loaded = demo::load("tablecloth", 8).unwrap();
     loaded.scene.frames = 40;
-    loaded.scene.output.formats = vec!["pc2".into(), "usd".into(), "mdd".into()];
+    loaded.scene.output.formats = vec![
+        "pc2".parse().unwrap(),
+        "usd".parse().unwrap(),
+        "mdd".parse().unwrap(),
+    ];
     let err = bake::bake(&loaded, &out, |_, _| {})
         .err()
         .expect("the write fails");

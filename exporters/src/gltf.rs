@@ -9,14 +9,17 @@
 //! [`write_into`] writes the user's own glTF back as a GLB with everything it had (nodes,
 //! materials, textures, other meshes, animations) and the cloth's primitives animated.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use base64::Engine;
 use serde_json::{json, Value};
-use weft_importers::GltfLayout;
+use weft_importers::{GltfLayout, ObjLayout};
 
 use crate::obj::welded_vertex_normals;
-use crate::{check_frame, write_atomically, BodyShape, BodyTrack, ExportError};
+use crate::{
+    check_frame, write_atomically, BodyShape, BodyTrack, CacheHeader, CacheWriter, ExportError,
+    Placement, Sample,
+};
 
 /// The largest file GLB can describe (its lengths are 32-bit).
 const GLB_LIMIT: u64 = u32::MAX as u64;
@@ -722,4 +725,218 @@ pub fn write_into(
         });
     gltf["asset"]["generator"] = json!(generator);
     write_glb(path, &gltf, bin.bytes)
+}
+
+/// One texture coordinate per vertex (glTF's v-down convention), if every corner of a vertex
+/// uses the same one: a glTF vertex has one, and splitting vertices would change the cache's
+/// vertex order.
+fn vertex_texcoords(
+    layout: &ObjLayout,
+    vertices: usize,
+    faces: &[Vec<u32>],
+) -> Option<Vec<[f32; 2]>> {
+    let mut of: Vec<Option<u32>> = vec![None; vertices];
+    for (face, corners) in faces.iter().zip(&layout.face_texcoords) {
+        for (&v, t) in face.iter().zip(corners) {
+            let t = (*t)?;
+            match of[v as usize] {
+                None => of[v as usize] = Some(t),
+                Some(u) if layout.texcoords[u as usize] != layout.texcoords[t as usize] => {
+                    return None
+                }
+                _ => {}
+            }
+        }
+    }
+    of.into_iter()
+        .map(|t| {
+            let uv = layout.texcoords[t? as usize];
+            Some([uv[0] as f32, 1.0 - uv[1] as f32])
+        })
+        .collect()
+}
+
+/// The glTF cache of one cloth. glTF sizes its targets in its JSON, so the frames are held until
+/// `finish` writes the file: into the input glTF (its own space, the placement on a root node)
+/// where the cloth came from one, else a new GLB (positions placed like every other format's).
+pub struct GltfWriter {
+    path: PathBuf,
+    name: String,
+    vertices: usize,
+    faces: Vec<Vec<u32>>,
+    weld: Option<Vec<u32>>,
+    uvs: Option<Vec<[f32; 2]>>,
+    layout: Option<GltfLayout>,
+    placement: Placement,
+    times: Vec<f32>,
+    frames: Vec<Vec<[f32; 3]>>,
+}
+
+impl GltfWriter {
+    pub fn create(path: &Path, header: &CacheHeader) -> Result<Self, ExportError> {
+        let faces = header.faces_for(path, "a glTF cache")?;
+        let uvs = header
+            .obj
+            .and_then(|l| vertex_texcoords(l, header.vertices, faces));
+        Ok(GltfWriter {
+            path: path.to_path_buf(),
+            name: header.name.to_string(),
+            vertices: header.vertices,
+            faces: faces.to_vec(),
+            weld: header.weld.map(|w| w.to_vec()),
+            uvs,
+            layout: header.gltf.cloned(),
+            placement: header.placement,
+            times: Vec::new(),
+            frames: Vec::new(),
+        })
+    }
+}
+
+impl CacheWriter for GltfWriter {
+    fn files(&self) -> Vec<PathBuf> {
+        vec![self.path.clone()]
+    }
+
+    fn write_frame(&mut self, sample: Sample, positions: &[[f32; 3]]) -> Result<(), ExportError> {
+        check_frame(&self.path, positions, self.vertices)?;
+        check_size(&self.path, self.vertices, self.frames.len() + 1)?;
+        let frame = match self.layout {
+            Some(_) => positions.to_vec(),
+            None => positions.iter().map(|&p| self.placement.place(p)).collect(),
+        };
+        self.frames.push(frame);
+        self.times.push(sample.time);
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, bodies: &[BodyTrack]) -> Result<(), ExportError> {
+        let g = *self;
+        match &g.layout {
+            Some(layout) => write_into(
+                &g.path,
+                layout,
+                &g.weld
+                    .clone()
+                    .unwrap_or_else(|| (0..g.vertices as u32).collect()),
+                &g.faces,
+                &g.times,
+                &g.frames,
+                bodies,
+                g.placement.matrix(),
+            ),
+            None => {
+                let placed: Vec<BodyTrack> =
+                    bodies.iter().map(|b| b.placed(&g.placement)).collect();
+                let mesh = NewMesh {
+                    name: &g.name,
+                    faces: &g.faces,
+                    weld: g.weld.as_deref(),
+                    uvs: g.uvs.as_deref(),
+                };
+                write(&g.path, &mesh, &g.times, &g.frames, &placed)
+            }
+        }
+    }
+}
+
+/// Keyframe times, s, and the positions at each.
+pub type MorphAnimation = (Vec<f32>, Vec<Vec<[f32; 3]>>);
+
+/// A morph-target animation as weft writes it (`weft_exporters::gltf`, into a new file or the
+/// user's own), read back as frames in the importer's vertex order: every mesh node's primitives,
+/// positions plus targets weighted at each keyframe by the channel driving that node's weights,
+/// through the node's world transform. Where some nodes are animated, only those are read (the
+/// cloth, not the table beside it); else every mesh node at rest. Returns (times, frames).
+pub fn read_morph_animation(path: &Path) -> Result<MorphAnimation, ExportError> {
+    let fail = |message: String| ExportError::format(path, message);
+    let (document, buffers) = weft_importers::gltf::read_document(path).map_err(|e| match e {
+        weft_importers::ImportError::Io { source, .. } => ExportError::io(path, source),
+        e => fail(e.to_string()),
+    })?;
+    let data = |b: gltf::Buffer| Some(&buffers[b.index()][..]);
+    // The weights channel of each node, and the keyframe times they share.
+    let mut times: Option<Vec<f32>> = None;
+    let mut weights_of = std::collections::BTreeMap::<usize, Vec<f32>>::new();
+    for animation in document.animations() {
+        for channel in animation.channels() {
+            if channel.target().property() != gltf::animation::Property::MorphTargetWeights {
+                continue;
+            }
+            let r = channel.reader(data);
+            let input: Vec<f32> = r
+                .read_inputs()
+                .ok_or_else(|| fail("a weights channel without keyframe times".into()))?
+                .collect();
+            let w: Vec<f32> = match r.read_outputs() {
+                Some(gltf::animation::util::ReadOutputs::MorphTargetWeights(w)) => {
+                    w.into_f32().collect()
+                }
+                _ => return Err(fail("a weights channel without weights".into())),
+            };
+            match &times {
+                Some(t) if *t != input => {
+                    return Err(fail(format!(
+                        "animation {}: weights channels with different keyframe times",
+                        animation.index()
+                    )))
+                }
+                _ => times = Some(input),
+            }
+            weights_of
+                .entry(channel.target().node().index())
+                .or_insert(w);
+        }
+    }
+    let times = times.unwrap_or_else(|| vec![0.0]);
+    let mut frames: Vec<Vec<[f32; 3]>> = vec![Vec::new(); times.len()];
+    for (node, world) in weft_importers::gltf::mesh_nodes(&document) {
+        // With an animation, the animated nodes are the cache (a table beside the cloth is not).
+        if !weights_of.is_empty() && !weights_of.contains_key(&node.index()) {
+            continue;
+        }
+        let mesh = node.mesh().unwrap();
+        let weights = weights_of.get(&node.index());
+        for prim in mesh.primitives() {
+            let reader = prim.reader(data);
+            let rest: Vec<[f32; 3]> = reader
+                .read_positions()
+                .ok_or_else(|| fail(format!("mesh {}: no POSITION", mesh.index())))?
+                .collect();
+            let targets: Vec<Vec<[f32; 3]>> = reader
+                .read_morph_targets()
+                .map(|(p, _, _)| p.map(|p| p.collect()).unwrap_or_default())
+                .collect();
+            let t = targets.len();
+            if let Some(w) = weights {
+                if w.len() != times.len() * t {
+                    return Err(fail(format!(
+                        "node {}: {} weights for {} keyframes of {t} targets",
+                        node.index(),
+                        w.len(),
+                        times.len()
+                    )));
+                }
+            }
+            for (k, frame) in frames.iter_mut().enumerate() {
+                let w = weights.map(|w| &w[k * t..(k + 1) * t]);
+                for (v, r) in rest.iter().enumerate() {
+                    let mut p = *r;
+                    if let Some(w) = w {
+                        for (j, target) in targets.iter().enumerate() {
+                            if w[j] != 0.0 && !target.is_empty() {
+                                for c in 0..3 {
+                                    p[c] += w[j] * target[v][c];
+                                }
+                            }
+                        }
+                    }
+                    let q = world
+                        .transform_point(&nalgebra::Point3::new(p[0], p[1], p[2]).cast::<f64>());
+                    frame.push([q.x as f32, q.y as f32, q.z as f32]);
+                }
+            }
+        }
+    }
+    Ok((times, frames))
 }

@@ -1,7 +1,13 @@
-//! Vertex caches and their readers. Exporters see only positions per frame, in the vertex
-//! order of the user's file, plus the rest mesh's faces; every file is written under a
-//! temporary name and renamed into place when complete.
+//! Vertex caches, one module per format holding its writer and its reader (for round trips and
+//! `weft convert`): PC2, MDD, Maya cache, USD, glTF and OBJ sequences. Every writer implements
+//! [`CacheWriter`] and is opened from a [`CacheHeader`] by [`Format::create`] (a bake opens all
+//! of a cloth's with [`open`]); writers see only positions per frame, in the vertex order of the
+//! user's file, plus the rest mesh's faces; every file is an [`AtomicFile`], renamed into place
+//! when complete.
 
+pub mod atomic;
+pub mod bodies;
+pub mod cache;
 pub mod gltf;
 pub mod mcc;
 pub mod mdd;
@@ -9,28 +15,12 @@ pub mod obj;
 pub mod pc2;
 pub mod usd;
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
-/// A rigid body as caches show it: its shape (in its own frame; cylinders and capsules stand
-/// along Y) and its pose at every frame of the cache.
-#[derive(Clone, Debug, PartialEq)]
-pub struct BodyTrack {
-    pub name: String,
-    pub shape: BodyShape,
-    pub translations: Vec<[f32; 3]>,
-    /// Unit quaternions (x, y, z, w).
-    pub rotations: Vec<[f32; 4]>,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum BodyShape {
-    Box { half_extents: [f32; 3] },
-    Sphere { radius: f32 },
-    Cylinder { radius: f32, half_height: f32 },
-    Capsule { radius: f32, half_height: f32 },
-}
+pub use atomic::{temporary_path, write_atomically, AtomicFile};
+pub use bodies::{BodyShape, BodyTrack};
+pub use cache::{open, CacheHeader, CacheWriter, Format, Placement, Sample, Up};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
@@ -53,32 +43,6 @@ impl ExportError {
             message: message.into(),
         }
     }
-}
-
-/// The temporary name a file is written under before it is renamed to `path`.
-pub fn temporary_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(format!(".{}.tmp", std::process::id()));
-    path.with_file_name(name)
-}
-
-/// Writes a whole file atomically: `fill` writes to a temporary file, which replaces `path` only
-/// once it is complete and flushed.
-pub fn write_atomically(
-    path: &Path,
-    fill: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
-) -> Result<(), ExportError> {
-    let tmp = temporary_path(path);
-    let result = (|| {
-        let mut w = BufWriter::new(File::create(&tmp)?);
-        fill(&mut w)?;
-        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        ExportError::io(path, e)
-    })
 }
 
 /// Positions of one frame as caches store them: f32, in the file's own vertex order.
@@ -149,20 +113,25 @@ pub(crate) fn decode_frames(
         .collect()
 }
 
+/// Writes points as three f32 each in the given byte order, through a small stack buffer (no
+/// allocation per frame).
 pub(crate) fn write_f32s(
     w: &mut impl Write,
     values: &[[f32; 3]],
     big_endian: bool,
 ) -> io::Result<()> {
-    let mut buf = Vec::with_capacity(values.len() * 12);
-    for p in values {
-        for c in p {
-            buf.extend_from_slice(&if big_endian {
-                c.to_be_bytes()
-            } else {
-                c.to_le_bytes()
-            });
+    let mut buf = [0u8; 12 * 256];
+    for chunk in values.chunks(256) {
+        for (p, out) in chunk.iter().zip(buf.chunks_exact_mut(12)) {
+            for (c, b) in p.iter().zip(out.chunks_exact_mut(4)) {
+                b.copy_from_slice(&if big_endian {
+                    c.to_be_bytes()
+                } else {
+                    c.to_le_bytes()
+                });
+            }
         }
+        w.write_all(&buf[..12 * chunk.len()])?;
     }
-    w.write_all(&buf)
+    Ok(())
 }

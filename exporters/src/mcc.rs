@@ -9,11 +9,14 @@
 //! each). Times are in Maya ticks, 6000 a second. The layout follows Autodesk's own reader
 //! example (`cacheFileExample.py`, devkit), the only description of the format Autodesk gives.
 
-use std::fs::File;
-use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::{check_frame, temporary_path, write_atomically, write_f32s, ExportError};
+use crate::atomic::{patch_at, AtomicFile};
+use crate::{
+    check_frame, write_atomically, write_f32s, BodyTrack, CacheHeader, CacheWriter, ExportError,
+    Placement, Sample,
+};
 
 /// Maya's time unit: 6000 ticks a second.
 pub const TICKS_PER_SECOND: f64 = 6000.0;
@@ -100,123 +103,109 @@ impl Iff {
 /// A Maya cache written frame by frame. Frame k is at tick `(start_frame + k) × 6000 / fps`.
 pub struct MayaCacheWriter {
     xml: PathBuf,
-    data: PathBuf,
-    tmp: PathBuf,
-    file: BufWriter<File>,
+    file: AtomicFile,
     iff: Iff,
     channel: String,
+    /// The channel's name as `CHNM` holds it: NUL-terminated.
+    channel_name: Vec<u8>,
     vertices: usize,
     ticks_per_frame: i64,
     start: i64,
     frames: usize,
+    placement: Placement,
+    placed: Vec<[f32; 3]>,
+    /// The frame's chunk headers and points, built in place (no allocation per frame).
+    chunk: Vec<u8>,
 }
 
 impl MayaCacheWriter {
     /// `xml` is the description's path; the data file goes beside it (`.mcc`, or `.mcx` when
-    /// `expected_frames` of `vertices` points would pass 2 GiB). `channel` is the name Maya
-    /// matches to a shape.
-    pub fn create(
-        xml: &Path,
-        channel: &str,
-        vertices: usize,
-        fps: f64,
-        start_frame: i64,
-        expected_frames: usize,
-    ) -> Result<Self, ExportError> {
+    /// the header's samples would pass 2 GiB). The header's name is the channel Maya matches to
+    /// a shape; its start, rounded, the first frame.
+    pub fn create(xml: &Path, header: &CacheHeader) -> Result<Self, ExportError> {
+        let fps = header.fps;
         let ticks = ticks_per_frame(fps).ok_or_else(|| {
             ExportError::format(
                 xml,
                 format!("{fps} fps is not a whole number of Maya ticks (6000/s) a frame: use 24, 25, 30, 48, 50 or 60"),
             )
         })?;
+        let (vertices, expected_frames) = (header.vertices, header.samples);
         let wide = 12 * vertices as u128 * expected_frames as u128 > MCC_LIMIT as u128;
         let data = xml.with_extension(if wide { "mcx" } else { "mcc" });
-        let tmp = temporary_path(&data);
         let iff = Iff { wide };
-        let start = start_frame * ticks;
-        let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(&data, e))?);
-        file.write_all(&iff.header(start, start))
-            .map_err(|e| ExportError::io(&data, e))?;
+        let start = header.frame_range().0 * ticks;
+        let mut file = AtomicFile::create(&data)?;
+        file.write_all(&iff.header(start, start))?;
         Ok(MayaCacheWriter {
             xml: xml.to_path_buf(),
-            data,
-            tmp,
             file,
             iff,
-            channel: channel.to_string(),
+            channel: header.name.to_string(),
+            channel_name: [header.name.as_bytes(), b"\0"].concat(),
             vertices,
             ticks_per_frame: ticks,
             start,
             frames: 0,
+            placement: header.placement,
+            placed: Vec::new(),
+            chunk: Vec::new(),
         })
     }
 
     /// The data file's path (`.mcc` or `.mcx`).
     pub fn data_path(&self) -> &Path {
-        &self.data
+        self.file.path()
     }
 
     fn end(&self) -> i64 {
         self.start + self.frames.saturating_sub(1) as i64 * self.ticks_per_frame
     }
+}
 
-    pub fn write_frame(&mut self, positions: &[[f32; 3]]) -> Result<(), ExportError> {
-        check_frame(&self.data, positions, self.vertices)?;
+impl CacheWriter for MayaCacheWriter {
+    fn files(&self) -> Vec<PathBuf> {
+        vec![self.xml.clone(), self.data_path().to_path_buf()]
+    }
+
+    fn write_frame(&mut self, _: Sample, positions: &[[f32; 3]]) -> Result<(), ExportError> {
+        check_frame(self.file.path(), positions, self.vertices)?;
+        let positions = self.placement.apply(positions, &mut self.placed);
         let iff = &self.iff;
-        let mut name = self.channel.as_bytes().to_vec();
-        name.push(0);
+        let name = &self.channel_name;
         let points = 12 * self.vertices;
         let content =
             iff.time_len() + iff.chunk_len(name.len()) + iff.chunk_len(4) + iff.chunk_len(points);
-        let mut head = Vec::with_capacity(64 + name.len());
-        iff.group(&mut head, b"MYCH", content);
+        let head = &mut self.chunk;
+        head.clear();
+        iff.group(head, b"MYCH", content);
         let tick = self.start + self.frames as i64 * self.ticks_per_frame;
-        iff.time(&mut head, b"TIME", tick);
-        iff.chunk(&mut head, b"CHNM", &name);
-        iff.chunk(&mut head, b"SIZE", &(self.vertices as u32).to_be_bytes());
-        iff.tag(&mut head, b"FVCA");
-        iff.size(&mut head, points);
-        let io = |e| ExportError::io(&self.data, e);
-        self.file.write_all(&head).map_err(io)?;
-        write_f32s(&mut self.file, positions, true).map_err(io)?;
+        iff.time(head, b"TIME", tick);
+        iff.chunk(head, b"CHNM", name);
+        iff.chunk(head, b"SIZE", &(self.vertices as u32).to_be_bytes());
+        iff.tag(head, b"FVCA");
+        iff.size(head, points);
+        write_f32s(head, positions, true).expect("a Vec takes every write");
         let pad = iff.padded(points) - points;
-        self.file.write_all(&[0u8; 8][..pad]).map_err(io)?;
+        head.extend_from_slice(&[0u8; 8][..pad]);
+        self.file.write_all(head)?;
         self.frames += 1;
         Ok(())
     }
 
     /// Sets the end time in the header, renames the data file into place and writes the XML.
-    /// Gives up the cache (after an error elsewhere): its temporary data file is removed,
-    /// nothing appears under its names.
-    pub fn abandon(self) {
-        drop(self.file);
-        let _ = std::fs::remove_file(&self.tmp);
-    }
-
-    pub fn finish(self) -> Result<(), ExportError> {
+    fn finish(self: Box<Self>, _: &[BodyTrack]) -> Result<(), ExportError> {
         let end = self.end();
         let MayaCacheWriter {
             xml,
-            data,
-            tmp,
             file,
             iff,
             channel,
             ticks_per_frame,
             start,
             ..
-        } = self;
-        let done = (|| {
-            let mut file = file.into_inner().map_err(|e| e.into_error())?;
-            file.seek(SeekFrom::Start(0))?;
-            file.write_all(&iff.header(start, end))?;
-            file.sync_all()?;
-            std::fs::rename(&tmp, &data)
-        })();
-        if let Err(e) = done {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(ExportError::io(&data, e));
-        }
+        } = *self;
+        file.commit_with(|f| patch_at(f, 0, &iff.header(start, end)))?;
         let format = if iff.wide { "mcx" } else { "mcc" };
         let channel = xml_escape(&channel);
         let text = format!(
@@ -471,17 +460,34 @@ mod tests {
             .collect()
     }
 
+    /// A Maya cache of `vertices` points named `channel` at `fps`, from frame `start`, with
+    /// `samples` announced.
+    fn writer(
+        xml: &Path,
+        channel: &str,
+        vertices: usize,
+        fps: f64,
+        start: f64,
+        samples: usize,
+    ) -> Result<Box<MayaCacheWriter>, ExportError> {
+        let header = CacheHeader {
+            start,
+            samples,
+            ..CacheHeader::new(channel, vertices, fps)
+        };
+        MayaCacheWriter::create(xml, &header).map(Box::new)
+    }
+
     fn round_trip(wide_threshold_frames: usize) {
         let dir = tempfile::tempdir().unwrap();
         let xml = dir.path().join("cloth.xml");
         let data = frames(5, 7);
-        let mut w =
-            MayaCacheWriter::create(&xml, "clothShape", 7, 25.0, 1, wide_threshold_frames).unwrap();
+        let mut w = writer(&xml, "clothShape", 7, 25.0, 1.0, wide_threshold_frames).unwrap();
         for f in &data {
-            w.write_frame(f).unwrap();
+            w.write_frame(crate::cache::tests::sample(0), f).unwrap();
         }
         let wide = w.data_path().extension().unwrap() == "mcx";
-        w.finish().unwrap();
+        w.finish(&[]).unwrap();
         let c = read(&xml).unwrap();
         assert_eq!(c.channel, "clothShape");
         assert_eq!(c.vertices, 7);
@@ -513,9 +519,10 @@ mod tests {
         // One frame of one point, byte for byte as Autodesk's reader example walks it.
         let dir = tempfile::tempdir().unwrap();
         let xml = dir.path().join("c.xml");
-        let mut w = MayaCacheWriter::create(&xml, "s", 1, 24.0, 0, 1).unwrap();
-        w.write_frame(&[[1.0, 2.0, 3.0]]).unwrap();
-        w.finish().unwrap();
+        let mut w = writer(&xml, "s", 1, 24.0, 0.0, 1).unwrap();
+        w.write_frame(crate::cache::tests::sample(0), &[[1.0, 2.0, 3.0]])
+            .unwrap();
+        w.finish(&[]).unwrap();
         let b = std::fs::read(dir.path().join("c.mcc")).unwrap();
         let mut expect: Vec<u8> = Vec::new();
         expect.extend(b"FOR4");
@@ -550,16 +557,16 @@ mod tests {
     fn bad_input_is_named() {
         let dir = tempfile::tempdir().unwrap();
         let xml = dir.path().join("c.xml");
-        assert!(MayaCacheWriter::create(&xml, "s", 1, 29.97, 0, 1)
+        assert!(writer(&xml, "s", 1, 29.97, 0.0, 1)
             .err()
             .unwrap()
             .to_string()
             .contains("29.97 fps"));
-        let mut w = MayaCacheWriter::create(&xml, "s", 2, 24.0, 0, 3).unwrap();
+        let mut w = writer(&xml, "s", 2, 24.0, 0.0, 3).unwrap();
         for f in frames(3, 2) {
-            w.write_frame(&f).unwrap();
+            w.write_frame(crate::cache::tests::sample(0), &f).unwrap();
         }
-        w.finish().unwrap();
+        w.finish(&[]).unwrap();
         let mcc = dir.path().join("c.mcc");
         let bytes = std::fs::read(&mcc).unwrap();
         std::fs::write(&mcc, &bytes[..bytes.len() - 5]).unwrap();

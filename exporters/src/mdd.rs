@@ -4,77 +4,68 @@
 //! pose) before the counted ones; the reader accepts and drops it.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
-use crate::{check_frame, decode_frames, temporary_path, write_f32s, ExportError};
+use crate::atomic::AtomicFile;
+use crate::{
+    check_frame, decode_frames, write_f32s, BodyTrack, CacheHeader, CacheWriter, ExportError,
+    Placement, Sample,
+};
 
-/// An MDD cache written frame by frame: positions go to a temporary body file (the header needs
-/// the frame count and the times come before all positions); `finish` assembles the file.
+/// An MDD cache written frame by frame: positions go to a side file (the header needs the frame
+/// count and the times come before all positions); `finish` assembles the file.
 pub struct MddWriter {
-    path: PathBuf,
-    body_path: PathBuf,
-    body: BufWriter<File>,
+    body: AtomicFile,
     vertices: usize,
     times: Vec<f32>,
+    placement: Placement,
+    placed: Vec<[f32; 3]>,
 }
 
 impl MddWriter {
-    pub fn create(path: &Path, vertices: usize) -> Result<Self, ExportError> {
-        let mut body_path = temporary_path(path);
-        body_path.set_extension("body.tmp");
-        let body = BufWriter::new(File::create(&body_path).map_err(|e| ExportError::io(path, e))?);
+    pub fn create(path: &Path, header: &CacheHeader) -> Result<Self, ExportError> {
         Ok(MddWriter {
-            path: path.to_path_buf(),
-            body_path,
-            body,
-            vertices,
+            body: AtomicFile::side(path, "body")?,
+            vertices: header.vertices,
             times: Vec::new(),
+            placement: header.placement,
+            placed: Vec::new(),
         })
     }
+}
 
-    /// Appends the frame at `time` seconds.
-    pub fn write_frame(&mut self, time: f32, positions: &[[f32; 3]]) -> Result<(), ExportError> {
-        check_frame(&self.path, positions, self.vertices)?;
-        write_f32s(&mut self.body, positions, true).map_err(|e| ExportError::io(&self.path, e))?;
-        self.times.push(time);
+impl CacheWriter for MddWriter {
+    fn files(&self) -> Vec<PathBuf> {
+        vec![self.body.path().to_path_buf()]
+    }
+
+    /// Appends the frame at `sample.time` seconds.
+    fn write_frame(&mut self, sample: Sample, positions: &[[f32; 3]]) -> Result<(), ExportError> {
+        check_frame(self.body.path(), positions, self.vertices)?;
+        let positions = self.placement.apply(positions, &mut self.placed);
+        self.body.fill(|w| write_f32s(w, positions, true))?;
+        self.times.push(sample.time);
         Ok(())
     }
 
-    /// Gives up the file (after an error elsewhere): its temporary body is removed, nothing
-    /// appears under its name.
-    pub fn abandon(self) {
-        drop(self.body);
-        let _ = std::fs::remove_file(&self.body_path);
-    }
-
-    /// Writes header, times and positions to a temporary file and renames it into place.
-    pub fn finish(self) -> Result<(), ExportError> {
-        let MddWriter {
-            path,
-            body_path,
-            body,
-            vertices,
-            times,
-        } = self;
-        let tmp = temporary_path(&path);
-        let done = (|| {
-            drop(body.into_inner().map_err(|e| e.into_error())?);
-            let mut out = BufWriter::new(File::create(&tmp)?);
-            out.write_all(&(times.len() as i32).to_be_bytes())?;
-            out.write_all(&(vertices as i32).to_be_bytes())?;
-            for t in &times {
-                out.write_all(&t.to_be_bytes())?;
+    /// Writes header, times and positions to the file and renames it into place.
+    fn finish(mut self: Box<Self>, _: &[BodyTrack]) -> Result<(), ExportError> {
+        self.body.flush()?;
+        let mut out = AtomicFile::create(self.body.path())?;
+        let (times, vertices) = (&self.times, self.vertices);
+        let body = self.body.temporary();
+        out.fill(|w| {
+            use std::io::Write;
+            w.write_all(&(times.len() as i32).to_be_bytes())?;
+            w.write_all(&(vertices as i32).to_be_bytes())?;
+            for t in times {
+                w.write_all(&t.to_be_bytes())?;
             }
-            std::io::copy(&mut BufReader::new(File::open(&body_path)?), &mut out)?;
-            out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-            std::fs::rename(&tmp, &path)
-        })();
-        let _ = std::fs::remove_file(&body_path);
-        done.map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            ExportError::io(&path, e)
-        })
+            std::io::copy(&mut BufReader::new(File::open(body)?), w)?;
+            Ok(())
+        })?;
+        out.commit()
     }
 }
 
@@ -150,16 +141,7 @@ mod tests {
     fn round_trip_rest_frame_endianness_and_truncation() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.mdd");
-        let mut w = MddWriter::create(&path, 2).unwrap();
-        w.write_frame(0.0, &[[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]])
-            .unwrap();
-        w.write_frame(0.04, &[[1.0, 1.0, 2.0], [3.0, 4.5, 5.0]])
-            .unwrap();
-        assert!(w
-            .write_frame(0.08, &[[f32::NAN, 0.0, 0.0], [0.0; 3]])
-            .is_err());
-        assert!(!path.exists());
-        w.finish().unwrap();
+        crate::cache::tests::write_two_frames(crate::Format::Mdd, &path);
         let c = read(&path).unwrap();
         assert_eq!(
             (c.vertices, c.times.clone(), c.had_rest_frame),

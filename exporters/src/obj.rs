@@ -2,9 +2,77 @@
 //! vertex order, so a frame lines up with the user's mesh vertex for vertex).
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use crate::{check_frame, write_atomically, ExportError};
+use weft_importers::ObjLayout;
+
+use crate::{
+    check_frame, write_atomically, BodyTrack, CacheHeader, CacheWriter, ExportError, Placement,
+    Sample,
+};
+
+/// An OBJ sequence: frame k of cloth `NAME` is `DIR/NAME_000k.obj`, each file written whole.
+/// Textured, a frame is written as the input OBJ was (texture coordinates, groups, materials,
+/// normals recomputed); plain, positions and faces only.
+pub struct ObjSequenceWriter {
+    dir: PathBuf,
+    stem: String,
+    vertices: usize,
+    faces: Vec<Vec<u32>>,
+    layout: Option<ObjLayout>,
+    placement: Placement,
+    placed: Vec<[f32; 3]>,
+}
+
+impl ObjSequenceWriter {
+    /// A sequence in the folder `dir` (made here), its frames named after the header's name.
+    pub fn create(dir: &Path, header: &CacheHeader, textured: bool) -> Result<Self, ExportError> {
+        let faces = header.faces_for(dir, "an OBJ sequence")?.to_vec();
+        std::fs::create_dir_all(dir).map_err(|e| ExportError::io(dir, e))?;
+        Ok(ObjSequenceWriter {
+            dir: dir.to_path_buf(),
+            stem: header.name.to_string(),
+            vertices: header.vertices,
+            faces,
+            layout: header.obj.filter(|_| textured).cloned(),
+            placement: header.placement,
+            placed: Vec::new(),
+        })
+    }
+}
+
+impl CacheWriter for ObjSequenceWriter {
+    fn files(&self) -> Vec<PathBuf> {
+        vec![self.dir.clone()]
+    }
+
+    fn write_frame(&mut self, sample: Sample, positions: &[[f32; 3]]) -> Result<(), ExportError> {
+        let path = self.dir.join(frame_name(&self.stem, sample.frame));
+        check_frame(&path, positions, self.vertices)?;
+        let positions = self.placement.apply(positions, &mut self.placed);
+        let comment = format!("frame {}", sample.frame);
+        match &self.layout {
+            Some(l) => write_textured(
+                &path,
+                positions,
+                &self.faces,
+                &ObjExtras {
+                    texcoords: &l.texcoords,
+                    face_texcoords: &l.face_texcoords,
+                    normals: true,
+                    statements: &l.statements,
+                },
+                &comment,
+            ),
+            None => write(&path, positions, &self.faces, &comment),
+        }
+    }
+
+    /// Every frame is already a whole file.
+    fn finish(self: Box<Self>, _: &[BodyTrack]) -> Result<(), ExportError> {
+        Ok(())
+    }
+}
 
 /// Writes `positions` (file order) and `faces` (0-based indices into them) as an OBJ.
 pub fn write(

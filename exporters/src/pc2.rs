@@ -3,85 +3,68 @@
 //! `samples × vertices × 3` floats.
 
 use std::fs::File;
-use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use crate::{check_frame, decode_frames, temporary_path, write_f32s, ExportError};
+use crate::atomic::{patch_at, AtomicFile};
+use crate::{
+    check_frame, decode_frames, write_f32s, BodyTrack, CacheHeader, CacheWriter, ExportError,
+    Placement, Sample,
+};
 
 const MAGIC: &[u8; 12] = b"POINTCACHE2\0";
 const HEADER: usize = 32;
 
 /// A PC2 cache written frame by frame. Until `finish`, only the temporary file exists.
 pub struct Pc2Writer {
-    path: PathBuf,
-    tmp: PathBuf,
-    file: BufWriter<File>,
+    file: AtomicFile,
     vertices: usize,
     samples: u32,
+    placement: Placement,
+    placed: Vec<[f32; 3]>,
 }
 
 impl Pc2Writer {
-    /// `start` is the first sample's frame number, `sample_rate` the frames between samples.
-    pub fn create(
-        path: &Path,
-        vertices: usize,
-        start: f32,
-        sample_rate: f32,
-    ) -> Result<Self, ExportError> {
-        let tmp = temporary_path(path);
-        let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(path, e))?);
-        let mut header = Vec::with_capacity(HEADER);
-        header.extend_from_slice(MAGIC);
-        header.extend_from_slice(&1i32.to_le_bytes());
-        header.extend_from_slice(&(vertices as i32).to_le_bytes());
-        header.extend_from_slice(&start.to_le_bytes());
-        header.extend_from_slice(&sample_rate.to_le_bytes());
-        header.extend_from_slice(&0i32.to_le_bytes());
-        file.write_all(&header)
-            .map_err(|e| ExportError::io(path, e))?;
+    /// A PC2 at `path`: the header's `start` is the first sample's frame number, its `step` the
+    /// frames between samples.
+    pub fn create(path: &Path, header: &CacheHeader) -> Result<Self, ExportError> {
+        let mut file = AtomicFile::create(path)?;
+        let mut head = Vec::with_capacity(HEADER);
+        head.extend_from_slice(MAGIC);
+        head.extend_from_slice(&1i32.to_le_bytes());
+        head.extend_from_slice(&(header.vertices as i32).to_le_bytes());
+        head.extend_from_slice(&(header.start as f32).to_le_bytes());
+        head.extend_from_slice(&(header.step as f32).to_le_bytes());
+        head.extend_from_slice(&0i32.to_le_bytes());
+        file.write_all(&head)?;
         Ok(Pc2Writer {
-            path: path.to_path_buf(),
-            tmp,
             file,
-            vertices,
+            vertices: header.vertices,
             samples: 0,
+            placement: header.placement,
+            placed: Vec::new(),
         })
     }
+}
 
-    pub fn write_frame(&mut self, positions: &[[f32; 3]]) -> Result<(), ExportError> {
-        check_frame(&self.path, positions, self.vertices)?;
-        write_f32s(&mut self.file, positions, false).map_err(|e| ExportError::io(&self.path, e))?;
+impl CacheWriter for Pc2Writer {
+    fn files(&self) -> Vec<PathBuf> {
+        vec![self.file.path().to_path_buf()]
+    }
+
+    fn write_frame(&mut self, _: Sample, positions: &[[f32; 3]]) -> Result<(), ExportError> {
+        check_frame(self.file.path(), positions, self.vertices)?;
+        let positions = self.placement.apply(positions, &mut self.placed);
+        self.file.fill(|w| write_f32s(w, positions, false))?;
         self.samples += 1;
         Ok(())
     }
 
-    /// Gives up the file (after an error elsewhere): its temporary file is removed, nothing
-    /// appears under its name.
-    pub fn abandon(self) {
-        drop(self.file);
-        let _ = std::fs::remove_file(&self.tmp);
-    }
-
     /// Writes the sample count into the header and renames the file into place.
-    pub fn finish(self) -> Result<(), ExportError> {
-        let Pc2Writer {
-            path,
-            tmp,
-            file,
-            samples,
-            ..
-        } = self;
-        let done = (|| {
-            let mut f = file.into_inner().map_err(|e| e.into_error())?;
-            f.seek(SeekFrom::Start(28))?;
-            f.write_all(&(samples as i32).to_le_bytes())?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, &path)
-        })();
-        done.map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            ExportError::io(&path, e)
-        })
+    fn finish(self: Box<Self>, _: &[BodyTrack]) -> Result<(), ExportError> {
+        let samples = self.samples as i32;
+        self.file
+            .commit_with(|f| patch_at(f, 28, &samples.to_le_bytes()))
     }
 }
 
@@ -152,12 +135,7 @@ mod tests {
     fn round_trip_and_truncation() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.pc2");
-        let mut w = Pc2Writer::create(&path, 2, 0.0, 1.0).unwrap();
-        assert!(!path.exists(), "nothing under the final name before finish");
-        w.write_frame(&[[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]).unwrap();
-        w.write_frame(&[[1.0, 1.0, 2.0], [3.0, 4.5, 5.0]]).unwrap();
-        assert!(w.write_frame(&[[f32::NAN, 0.0, 0.0], [0.0; 3]]).is_err());
-        w.finish().unwrap();
+        crate::cache::tests::write_two_frames(crate::Format::Pc2, &path);
         let c = read(&path).unwrap();
         assert_eq!((c.vertices, c.frames.len()), (2, 2));
         assert_eq!(c.frames[1][1], [3.0, 4.5, 5.0]);

@@ -5,36 +5,35 @@
 //! renamed into place by `finish`.
 
 use std::fs::File;
-use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::{check_frame, temporary_path, ExportError};
+use crate::atomic::{patch_at, AtomicFile};
+use crate::{check_frame, BodyTrack, CacheHeader, CacheWriter, ExportError, Placement, Sample};
 
 /// Characters kept for `endTimeCode`'s value (any `usize`, padded with spaces).
 const END_WIDTH: usize = 20;
 
 pub struct UsdWriter {
-    path: PathBuf,
-    tmp: PathBuf,
-    file: BufWriter<File>,
+    file: AtomicFile,
     vertices: usize,
     /// Where the header's `endTimeCode` value starts (padded to `END_WIDTH`, rewritten by
     /// `finish`), and the last frame written.
     end_offset: u64,
     last_time_code: Option<usize>,
-    frames: usize,
     /// `primvars:st` lines, written after the points.
     texture: Option<String>,
-    /// Per-frame normals, streamed to a side file and appended after the points: the faces, the
-    /// weld map (copies along a seam share a normal), the file and its path.
-    normals: Option<Normals>,
+    /// Per-frame normals, streamed to a side file and appended after the points.
+    normals: Normals,
+    placement: Placement,
+    placed: Vec<[f32; 3]>,
 }
 
+/// The faces, the weld map (copies along a seam share a normal) and the side file.
 struct Normals {
     faces: Vec<Vec<u32>>,
-    weld: Vec<u32>,
-    path: PathBuf,
-    file: BufWriter<File>,
+    weld: Option<Vec<u32>>,
+    file: AtomicFile,
 }
 
 /// A valid USD prim name from `name` (letters, digits and `_`, not starting with a digit).
@@ -54,174 +53,125 @@ fn list<T: std::fmt::Display>(items: impl Iterator<Item = T>) -> String {
 }
 
 impl UsdWriter {
-    /// Starts a stage holding the mesh `name` with `faces` (polygons of file vertex indices) over
-    /// `vertices` points, its time codes at `fps` from `start` to `end`, with up axis `up` ("y"
-    /// or "z") and `meters_per_unit`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn create(
-        path: &Path,
-        name: &str,
-        vertices: usize,
-        faces: &[Vec<u32>],
-        fps: f64,
-        start: usize,
-        end: usize,
-        up: &str,
-        meters_per_unit: f64,
-    ) -> Result<Self, ExportError> {
-        let up = if up.eq_ignore_ascii_case("z") {
-            "Z"
-        } else {
-            "Y"
-        };
-        let tmp = temporary_path(path);
-        let mut file = BufWriter::new(File::create(&tmp).map_err(|e| ExportError::io(path, e))?);
-        let prim = prim_name(name);
-        let header = format!(
+    /// Starts a stage holding the mesh named after the header, with its faces, its time codes
+    /// at its fps over its frame range, and its up axis and `metersPerUnit` (1 / scale). Normals
+    /// are recomputed every frame (area-weighted, shared by the copies the weld maps to one
+    /// particle) as time-sampled `normals`; an input OBJ's texture coordinates become
+    /// face-varying `primvars:st`.
+    pub fn create(path: &Path, header: &CacheHeader) -> Result<Self, ExportError> {
+        let faces = header.faces_for(path, "a USD stage")?;
+        let (start, end) = header.frame_range();
+        let (fps, placement) = (header.fps, header.placement);
+        let up = placement.up.usd();
+        let meters_per_unit = 1.0 / placement.scale;
+        let mut file = AtomicFile::create(path)?;
+        let prim = prim_name(header.name);
+        let text = format!(
             "#usda 1.0\n(\n    defaultPrim = \"{prim}\"\n    metersPerUnit = {meters_per_unit}\n    upAxis = \"{up}\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = {start}\n    endTimeCode = {end:<END_WIDTH$}\n    doc = \"baked by weft\"\n)\n\ndef Xform \"{prim}\"\n{{\n    def Mesh \"cloth\"\n    {{\n        int[] faceVertexCounts = [{}]\n        int[] faceVertexIndices = [{}]\n        uniform token subdivisionScheme = \"none\"\n        uniform token orientation = \"rightHanded\"\n        point3f[] points.timeSamples = {{\n",
             list(faces.iter().map(|f| f.len())),
             list(faces.iter().flatten()),
         );
-        file.write_all(header.as_bytes())
-            .map_err(|e| ExportError::io(path, e))?;
-        let end_offset = header
+        file.write_all(text.as_bytes())?;
+        let end_offset = text
             .find("endTimeCode = ")
             .expect("the header names its end")
             + "endTimeCode = ".len();
+        let normals = Normals {
+            faces: faces.to_vec(),
+            weld: header.weld.map(|w| w.to_vec()),
+            file: AtomicFile::side(path, "normals")?,
+        };
         Ok(UsdWriter {
-            path: path.to_path_buf(),
-            tmp,
             file,
-            vertices,
+            vertices: header.vertices,
             end_offset: end_offset as u64,
             last_time_code: None,
-            frames: 0,
-            texture: None,
-            normals: None,
+            texture: header
+                .obj
+                .and_then(|l| texture_coordinates(&l.texcoords, &l.face_texcoords)),
+            normals,
+            placement,
+            placed: Vec::new(),
         })
     }
+}
 
-    /// Also writes vertex normals, recomputed every frame (area-weighted, shared by the copies
-    /// `weld` maps to one particle), as time-sampled `normals`.
-    pub fn with_normals(&mut self, faces: &[Vec<u32>], weld: &[u32]) -> Result<(), ExportError> {
-        let mut path = self.tmp.clone();
-        path.set_extension("normals.tmp");
-        let file = BufWriter::new(File::create(&path).map_err(|e| ExportError::io(&self.path, e))?);
-        self.normals = Some(Normals {
-            faces: faces.to_vec(),
-            weld: weld.to_vec(),
-            path,
-            file,
-        });
-        Ok(())
+/// Texture coordinates as `primvars:st`, face-varying (one index per face corner, in face
+/// order), so UV seams survive; none unless every corner has one.
+fn texture_coordinates(texcoords: &[[f64; 2]], corners: &[Vec<Option<u32>>]) -> Option<String> {
+    let indices = corners
+        .iter()
+        .flatten()
+        .copied()
+        .collect::<Option<Vec<u32>>>()?;
+    if indices.is_empty() || indices.iter().any(|&i| i as usize >= texcoords.len()) {
+        return None;
+    }
+    Some(format!(
+        "        texCoord2f[] primvars:st = [{}] (\n            interpolation = \"faceVarying\"\n        )\n        int[] primvars:st:indices = [{}]\n",
+        list(texcoords.iter().map(|t| format!("({}, {})", t[0] as f32, t[1] as f32))),
+        list(indices.iter())
+    ))
+}
+
+impl CacheWriter for UsdWriter {
+    fn files(&self) -> Vec<PathBuf> {
+        vec![self.file.path().to_path_buf()]
     }
 
-    /// Adds texture coordinates as `primvars:st`, face-varying (one index per face corner, in
-    /// face order), so UV seams survive. Ignored unless every corner has one.
-    pub fn texture_coordinates(&mut self, texcoords: &[[f64; 2]], corners: &[Vec<Option<u32>>]) {
-        let Some(indices) = corners
-            .iter()
-            .flatten()
-            .copied()
-            .collect::<Option<Vec<u32>>>()
-        else {
-            return;
-        };
-        if indices.is_empty() || indices.iter().any(|&i| i as usize >= texcoords.len()) {
-            return;
-        }
-        self.texture = Some(format!(
-            "        texCoord2f[] primvars:st = [{}] (\n            interpolation = \"faceVarying\"\n        )\n        int[] primvars:st:indices = [{}]\n",
-            list(texcoords.iter().map(|t| format!("({}, {})", t[0] as f32, t[1] as f32))),
-            list(indices.iter())
-        ));
-    }
-
-    /// Adds the points at `time_code` (a frame number).
-    pub fn write_frame(
-        &mut self,
-        time_code: usize,
-        positions: &[[f32; 3]],
-    ) -> Result<(), ExportError> {
-        check_frame(&self.path, positions, self.vertices)?;
+    /// Adds the points at time code `sample.frame`.
+    fn write_frame(&mut self, sample: Sample, positions: &[[f32; 3]]) -> Result<(), ExportError> {
+        check_frame(self.file.path(), positions, self.vertices)?;
+        let positions = self.placement.apply(positions, &mut self.placed);
+        let time_code = sample.frame;
         let points = list(
             positions
                 .iter()
                 .map(|p| format!("({}, {}, {})", p[0], p[1], p[2])),
         );
-        writeln!(self.file, "            {time_code}: [{points}],")
-            .map_err(|e| ExportError::io(&self.path, e))?;
+        self.file
+            .write_all(format!("            {time_code}: [{points}],\n").as_bytes())?;
         self.last_time_code = Some(time_code);
-        if let Some(n) = &mut self.normals {
-            let normals = crate::obj::welded_vertex_normals(positions, &n.faces, Some(&n.weld));
-            let text = list(
-                normals
-                    .iter()
-                    .map(|p| format!("({}, {}, {})", p[0], p[1], p[2])),
-            );
-            writeln!(n.file, "            {time_code}: [{text}],")
-                .map_err(|e| ExportError::io(&self.path, e))?;
-        }
-        self.frames += 1;
+        let n = &mut self.normals;
+        let normals = crate::obj::welded_vertex_normals(positions, &n.faces, n.weld.as_deref());
+        let text = list(
+            normals
+                .iter()
+                .map(|p| format!("({}, {}, {})", p[0], p[1], p[2])),
+        );
+        n.file
+            .write_all(format!("            {time_code}: [{text}],\n").as_bytes())?;
         Ok(())
-    }
-
-    /// Gives up the stage (after an error elsewhere): its temporary files are removed, nothing
-    /// appears under its name.
-    pub fn abandon(self) {
-        drop(self.file);
-        let _ = std::fs::remove_file(&self.tmp);
-        if let Some(n) = self.normals {
-            drop(n.file);
-            let _ = std::fs::remove_file(&n.path);
-        }
     }
 
     /// Closes the stage and renames it into place. Its `endTimeCode` becomes the last frame
     /// written: a bake that stopped early (unstable) claims no frame it does not hold.
-    pub fn finish(self) -> Result<(), ExportError> {
+    fn finish(self: Box<Self>, _: &[BodyTrack]) -> Result<(), ExportError> {
         let UsdWriter {
-            path,
-            tmp,
             mut file,
             texture,
-            normals,
+            mut normals,
             end_offset,
             last_time_code,
             ..
-        } = self;
-        let side = normals.as_ref().map(|n| n.path.clone());
-        let done = (|| {
-            file.write_all(b"        }\n")?;
-            if let Some(n) = normals {
-                drop(n.file.into_inner().map_err(|e| e.into_error())?);
-                file.write_all(
-                    b"        normal3f[] normals (\n            interpolation = \"vertex\"\n        )\n        normal3f[] normals.timeSamples = {\n",
-                )?;
-                std::io::copy(
-                    &mut std::io::BufReader::new(File::open(&n.path)?),
-                    &mut file,
-                )?;
-                file.write_all(b"        }\n")?;
-            }
+        } = *self;
+        normals.file.flush()?;
+        let side = normals.file.temporary().to_path_buf();
+        file.fill(|w| {
+            w.write_all(b"        }\n")?;
+            w.write_all(
+                b"        normal3f[] normals (\n            interpolation = \"vertex\"\n        )\n        normal3f[] normals.timeSamples = {\n",
+            )?;
+            std::io::copy(&mut std::io::BufReader::new(File::open(&side)?), w)?;
+            w.write_all(b"        }\n")?;
             if let Some(t) = &texture {
-                file.write_all(t.as_bytes())?;
+                w.write_all(t.as_bytes())?;
             }
-            file.write_all(b"    }\n}\n")?;
-            let mut file = file.into_inner().map_err(|e| e.into_error())?;
-            if let Some(end) = last_time_code {
-                file.seek(SeekFrom::Start(end_offset))?;
-                file.write_all(format!("{end:<END_WIDTH$}").as_bytes())?;
-            }
-            file.sync_all()?;
-            std::fs::rename(&tmp, &path)
-        })();
-        if let Some(side) = side {
-            let _ = std::fs::remove_file(side);
-        }
-        done.map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            ExportError::io(&path, e)
+            w.write_all(b"    }\n}\n")
+        })?;
+        file.commit_with(|f| match last_time_code {
+            Some(end) => patch_at(f, end_offset, format!("{end:<END_WIDTH$}").as_bytes()),
+            None => Ok(()),
         })
     }
 }
@@ -282,26 +232,23 @@ pub fn parse_points(path: &Path, text: &str) -> Result<PointSamples, ExportError
 
 /// Writes rigid bodies as a stage of their own (`bodies.usda`): an `Xform` per body with its
 /// `xformOp:translate` and `xformOp:orient` sampled at every frame's time code (from 0), holding a
-/// `Cube`, `Sphere`, `Cylinder` or `Capsule` of the body's size (axis Y).
+/// `Cube`, `Sphere`, `Cylinder` or `Capsule` of the body's size (axis Y). `bodies` are in weft's
+/// frame; the stage is in `placement`'s.
 pub fn write_bodies(
     path: &Path,
-    bodies: &[crate::BodyTrack],
+    bodies: &[BodyTrack],
     fps: f64,
-    up: &str,
-    meters_per_unit: f64,
+    placement: &Placement,
 ) -> Result<(), ExportError> {
     use std::fmt::Write as _;
-    let up = if up.eq_ignore_ascii_case("z") {
-        "Z"
-    } else {
-        "Y"
-    };
+    let bodies: Vec<BodyTrack> = bodies.iter().map(|b| b.placed(placement)).collect();
+    let (up, meters_per_unit) = (placement.up.usd(), 1.0 / placement.scale);
     let frames = bodies.first().map_or(0, |b| b.translations.len());
     let mut text = format!(
         "#usda 1.0\n(\n    defaultPrim = \"bodies\"\n    metersPerUnit = {meters_per_unit}\n    upAxis = \"{up}\"\n    timeCodesPerSecond = {fps}\n    framesPerSecond = {fps}\n    startTimeCode = 0\n    endTimeCode = {}\n    doc = \"rigid bodies baked by weft\"\n)\n\ndef Xform \"bodies\"\n{{\n",
         frames.saturating_sub(1)
     );
-    for b in bodies {
+    for b in &bodies {
         if b.translations.len() != frames || b.rotations.len() != frames {
             return Err(ExportError::format(
                 path,
@@ -373,21 +320,28 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.usda");
         let faces = vec![vec![0, 1, 2]];
-        let mut w = UsdWriter::create(&path, "my cloth", 3, &faces, 25.0, 0, 1, "y", 1.0).unwrap();
+        let header = CacheHeader {
+            faces: Some(&faces),
+            samples: 2,
+            ..CacheHeader::new("my cloth", 3, 25.0)
+        };
+        let mut w = crate::Format::Usd.create(&path, &header).unwrap();
+        let s = crate::cache::tests::sample;
         let a = [
             [0.1f32, 1.0 / 3.0, -2.5e-7],
             [1.0, 0.0, 0.0],
             [0.0, 0.0, 1.0],
         ];
-        w.write_frame(0, &a).unwrap();
-        w.write_frame(1, &[[0.5, 0.5, 0.5]; 3]).unwrap();
-        assert!(w.write_frame(2, &[[f32::NAN, 0.0, 0.0]; 3]).is_err());
-        w.finish().unwrap();
+        w.write_frame(s(0), &a).unwrap();
+        w.write_frame(s(1), &[[0.5, 0.5, 0.5]; 3]).unwrap();
+        assert!(w.write_frame(s(2), &[[f32::NAN, 0.0, 0.0]; 3]).is_err());
+        w.finish(&[]).unwrap();
         let s = read_points(&path).unwrap();
         assert_eq!(s, vec![(0, a.to_vec()), (1, vec![[0.5; 3]; 3])]);
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(
             text.contains("def Xform \"my_cloth\"") && text.contains("timeCodesPerSecond = 25")
         );
+        assert!(text.contains("normal3f[] normals.timeSamples") && !text.contains("NaN"));
     }
 }

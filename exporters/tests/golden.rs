@@ -5,7 +5,15 @@
 //! The values are exact in float32: 1.0 = 3F800000, 2.0 = 40000000, −1.0 = BF800000,
 //! 0.5 = 3F000000, 0.25 = 3E800000, −2.5 = C0200000, 0.0 = 00000000, 4.0 = 40800000.
 
-use weft_exporters::{mdd, pc2};
+use weft_exporters::{mdd, pc2, CacheHeader, Format, Sample};
+
+/// Frame `frame` at 2 fps (the MDD golden file's times are 0 and 0.5 s).
+fn at(frame: usize) -> Sample {
+    Sample {
+        frame,
+        time: frame as f32 * 0.5,
+    }
+}
 
 /// Two frames of two vertices: (1, 2, −1), (0.5, 0.25, −2.5), then (2, 4, 0), (−1, 1, 0.5).
 const FRAMES: [[[f32; 3]; 2]; 2] = [
@@ -60,11 +68,13 @@ fn mdd_golden() -> Vec<u8> {
 fn the_pc2_writer_writes_the_golden_bytes_and_the_reader_reads_them() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("golden.pc2");
-    let mut w = pc2::Pc2Writer::create(&path, 2, 0.0, 1.0).unwrap();
-    for f in &FRAMES {
-        w.write_frame(f).unwrap();
+    let mut w = Format::Pc2
+        .create(&path, &CacheHeader::new("golden", 2, 2.0))
+        .unwrap();
+    for (k, f) in FRAMES.iter().enumerate() {
+        w.write_frame(at(k), f).unwrap();
     }
-    w.finish().unwrap();
+    w.finish(&[]).unwrap();
     assert_eq!(std::fs::read(&path).unwrap(), pc2_golden());
     let golden = dir.path().join("by_hand.pc2");
     std::fs::write(&golden, pc2_golden()).unwrap();
@@ -76,10 +86,12 @@ fn the_pc2_writer_writes_the_golden_bytes_and_the_reader_reads_them() {
 fn the_mdd_writer_writes_the_golden_bytes_and_the_reader_reads_them() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("golden.mdd");
-    let mut w = mdd::MddWriter::create(&path, 2).unwrap();
-    w.write_frame(0.0, &FRAMES[0]).unwrap();
-    w.write_frame(0.5, &FRAMES[1]).unwrap();
-    w.finish().unwrap();
+    let mut w = Format::Mdd
+        .create(&path, &CacheHeader::new("golden", 2, 2.0))
+        .unwrap();
+    w.write_frame(at(0), &FRAMES[0]).unwrap();
+    w.write_frame(at(1), &FRAMES[1]).unwrap();
+    w.finish(&[]).unwrap();
     assert_eq!(std::fs::read(&path).unwrap(), mdd_golden());
     let golden = dir.path().join("by_hand.mdd");
     std::fs::write(&golden, mdd_golden()).unwrap();

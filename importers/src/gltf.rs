@@ -198,7 +198,7 @@ fn parse_nodes(
 
 /// The mesh nodes of the default scene (else the first), depth first in file order, each with
 /// its world transform: the order in which the file's vertices are numbered.
-fn mesh_nodes(doc: &gltf::Document) -> Vec<(gltf::Node<'_>, Matrix4<f64>)> {
+pub fn mesh_nodes(doc: &gltf::Document) -> Vec<(gltf::Node<'_>, Matrix4<f64>)> {
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
     let mut stack: Vec<(gltf::Node, Matrix4<f64>)> = match scene {
         Some(s) => s.nodes().map(|n| (n, Matrix4::identity())).collect(),
@@ -244,6 +244,13 @@ fn open(path: &Path) -> Result<Opened, ImportError> {
     check_accessors(&gltf.document, &buffers).map_err(fail)?;
     check_attribute_types(&gltf.document).map_err(fail)?;
     Ok((bytes, gltf, buffers))
+}
+
+/// A glTF file's document and the bytes of its buffers, checked as the importer checks them
+/// (for reading a cache back from it).
+pub fn read_document(path: &Path) -> Result<(gltf::Document, Vec<Vec<u8>>), ImportError> {
+    let (_, gltf, buffers) = open(path)?;
+    Ok((gltf.document, buffers))
 }
 
 pub fn read_raw(path: &Path) -> Result<RawGltf, ImportError> {
@@ -451,106 +458,6 @@ fn check_accessors(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<(), Stri
         }
     }
     Ok(())
-}
-
-/// Keyframe times, s, and the positions at each.
-pub type MorphAnimation = (Vec<f32>, Vec<Vec<[f32; 3]>>);
-
-/// A morph-target animation as weft writes it (`weft_exporters::gltf`, into a new file or the
-/// user's own), read back as frames in the importer's vertex order: every mesh node's primitives,
-/// positions plus targets weighted at each keyframe by the channel driving that node's weights,
-/// through the node's world transform. Where some nodes are animated, only those are read (the
-/// cloth, not the table beside it); else every mesh node at rest. Returns (times, frames).
-pub fn read_morph_animation(path: &Path) -> Result<MorphAnimation, ImportError> {
-    let fail = |message: String| ImportError::Gltf {
-        path: path.to_path_buf(),
-        message,
-    };
-    let (_, gltf, buffers) = open(path)?;
-    let data = |b: gltf::Buffer| Some(&buffers[b.index()][..]);
-    // The weights channel of each node, and the keyframe times they share.
-    let mut times: Option<Vec<f32>> = None;
-    let mut weights_of: BTreeMap<usize, Vec<f32>> = BTreeMap::new();
-    for animation in gltf.document.animations() {
-        for channel in animation.channels() {
-            if channel.target().property() != gltf::animation::Property::MorphTargetWeights {
-                continue;
-            }
-            let r = channel.reader(data);
-            let input: Vec<f32> = r
-                .read_inputs()
-                .ok_or_else(|| fail("a weights channel without keyframe times".into()))?
-                .collect();
-            let w: Vec<f32> = match r.read_outputs() {
-                Some(gltf::animation::util::ReadOutputs::MorphTargetWeights(w)) => {
-                    w.into_f32().collect()
-                }
-                _ => return Err(fail("a weights channel without weights".into())),
-            };
-            match &times {
-                Some(t) if *t != input => {
-                    return Err(fail(format!(
-                        "animation {}: weights channels with different keyframe times",
-                        animation.index()
-                    )))
-                }
-                _ => times = Some(input),
-            }
-            weights_of
-                .entry(channel.target().node().index())
-                .or_insert(w);
-        }
-    }
-    let times = times.unwrap_or_else(|| vec![0.0]);
-    let mut frames: Vec<Vec<[f32; 3]>> = vec![Vec::new(); times.len()];
-    for (node, world) in mesh_nodes(&gltf.document) {
-        // With an animation, the animated nodes are the cache (a table beside the cloth is not).
-        if !weights_of.is_empty() && !weights_of.contains_key(&node.index()) {
-            continue;
-        }
-        let mesh = node.mesh().unwrap();
-        let weights = weights_of.get(&node.index());
-        for prim in mesh.primitives() {
-            let reader = prim.reader(data);
-            let rest: Vec<[f32; 3]> = reader
-                .read_positions()
-                .ok_or_else(|| fail(format!("mesh {}: no POSITION", mesh.index())))?
-                .collect();
-            let targets: Vec<Vec<[f32; 3]>> = reader
-                .read_morph_targets()
-                .map(|(p, _, _)| p.map(|p| p.collect()).unwrap_or_default())
-                .collect();
-            let t = targets.len();
-            if let Some(w) = weights {
-                if w.len() != times.len() * t {
-                    return Err(fail(format!(
-                        "node {}: {} weights for {} keyframes of {t} targets",
-                        node.index(),
-                        w.len(),
-                        times.len()
-                    )));
-                }
-            }
-            for (k, frame) in frames.iter_mut().enumerate() {
-                let w = weights.map(|w| &w[k * t..(k + 1) * t]);
-                for (v, r) in rest.iter().enumerate() {
-                    let mut p = *r;
-                    if let Some(w) = w {
-                        for (j, target) in targets.iter().enumerate() {
-                            if w[j] != 0.0 && !target.is_empty() {
-                                for c in 0..3 {
-                                    p[c] += w[j] * target[v][c];
-                                }
-                            }
-                        }
-                    }
-                    let q = world.transform_point(&Point3::new(p[0], p[1], p[2]).cast::<f64>());
-                    frame.push([q.x as f32, q.y as f32, q.z as f32]);
-                }
-            }
-        }
-    }
-    Ok((times, frames))
 }
 
 #[cfg(test)]
