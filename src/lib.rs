@@ -1,19 +1,12 @@
-//! weft: a cloth simulator and vertex-cache baker. This facade ties the crates together:
-//! scene files (`scene`), built-in demos (`demo`), baking (`bake`), the bake protocol for hosts
-//! (`protocol`) and the benchmark (`bench`).
-//! The solver lives in `weft-core`, the readers in `weft-importers`, the caches in `weft-exporters`.
+//! weft: a cloth simulator and vertex-cache baker. This facade is the `weft` command's library:
+//! the baker (`weft-bake`: `scene`, `demo`, `bake`, `checkpoint`, `caches`, `protocol`), the lab
+//! (`weft-lab`: `bench`, `chart`, `stability`, `textile`) and the references the solvers are
+//! held to (`weft_core::references`). The solver lives in `weft-core`, the mesh readers in
+//! `weft-importers`, the cache formats in `weft-exporters`.
 
-pub mod bake;
-pub mod bench;
-pub mod caches;
-pub mod chart;
-pub mod checkpoint;
-pub mod demo;
-pub mod protocol;
-pub mod references;
-pub mod scene;
-pub mod stability;
-pub mod textile;
+pub use weft_bake::{bake, caches, checkpoint, demo, protocol, scene};
+pub use weft_core::references;
+pub use weft_lab::{bench, chart, stability, textile};
 
 pub use weft_core as core;
 pub use weft_exporters as exporters;

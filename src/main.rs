@@ -195,29 +195,14 @@ impl SolverArgs {
         if let Some(name) = &self.solver {
             scene.solver.method = parse_methods(std::slice::from_ref(name))?[0];
         }
-        if let Some(i) = self.iterations {
-            if i == 0 {
-                bail!("--iterations must be at least 1");
-            }
-            scene.solver.iterations = i;
-        }
-        if let Some(s) = self.substeps {
-            if s == 0 {
-                bail!("--substeps must be at least 1");
-            }
-            scene.solver.substeps = s;
-        }
-        if let Some(n) = self.newton_iterations {
-            if n == 0 {
-                bail!("--newton-iterations must be at least 1");
-            }
-            scene.solver.newton_iterations = n;
-        }
-        if let Some(t) = self.tolerance {
-            if !(t > 0.0 && t < 1.0) {
-                bail!("--tolerance must lie between 0 and 1 (a relative residual), not {t}");
-            }
-            scene.solver.tolerance = t;
+        let solver = &mut scene.solver;
+        solver.iterations = self.iterations.unwrap_or(solver.iterations);
+        solver.substeps = self.substeps.unwrap_or(solver.substeps);
+        solver.newton_iterations = self.newton_iterations.unwrap_or(solver.newton_iterations);
+        solver.tolerance = self.tolerance.unwrap_or(solver.tolerance);
+        // The scene's own values were checked when it was read: what is wrong now is a flag's.
+        if let Some((key, must)) = solver.invalid() {
+            bail!("--{} {must}", key.replace('_', "-"));
         }
         Ok(())
     }
@@ -244,8 +229,8 @@ struct BakeArgs {
     #[arg(long)]
     frames: Option<usize>,
     /// Comma-separated cache formats (overrides the scene): pc2, mdd, mcc (Maya cache: NAME.xml + NAME.mcc), usd, gltf, obj, obj-plain, or all.
-    #[arg(long, value_delimiter = ',', value_parser = format_choice)]
-    format: Option<Vec<Vec<Format>>>,
+    #[arg(long, value_delimiter = ',')]
+    format: Option<Vec<String>>,
     /// Folders of user presets (TOML) besides the built-in ones and the scene's.
     #[arg(long)]
     presets: Vec<PathBuf>,
@@ -410,7 +395,11 @@ fn bake_command(a: BakeArgs) -> Result<()> {
         loaded.scene.output.scale = scale;
     }
     if let Some(formats) = &a.format {
-        loaded.scene.output.formats = formats.concat();
+        let chosen: Result<Vec<Vec<Format>>, String> =
+            formats.iter().map(|f| format_choice(f)).collect();
+        loaded.scene.output.formats = chosen
+            .map_err(|e| anyhow::anyhow!("--format: {e}"))?
+            .concat();
     }
     // Solvers are built from the settings when the world is made, so overrides apply here.
     let options = weft::checkpoint::Options {

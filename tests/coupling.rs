@@ -11,7 +11,7 @@ use weft_core::{forces, Vec3};
 fn hammock_exchanges_momentum_and_holds_the_ball() {
     let (mut scene, mesh) = demo::hammock(12).unwrap();
     scene.air = weft_core::Air::vacuum();
-    scene.cloths[0].material.bending_hysteresis = Some(0.0);
+    scene.cloths[0].material.set("bending_hysteresis", 0.0);
     let loaded = scene.build(vec![mesh]).unwrap();
     let mut world = bake::world(&loaded);
     // One substep per call, so the pins' impulse can be summed substep by substep.

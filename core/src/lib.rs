@@ -1,6 +1,7 @@
 //! weft-core: the cloth model (particles, springs, hinges, shear elements), its solvers and
 //! contact. The model is built once (`ClothModel`), the state (`ClothState`) is what a solver
-//! advances, and a `World` steps cloths against colliders frame by frame.
+//! advances, and a `World` steps cloths against colliders frame by frame. `references` holds
+//! the problems with analytic answers that every solver is tested against.
 
 pub mod bodies;
 pub mod collider;
@@ -12,6 +13,7 @@ pub mod material;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod references;
 pub mod self_collision;
 pub mod solver;
 pub mod sparse;

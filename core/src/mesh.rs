@@ -519,6 +519,29 @@ pub fn sheet(nu: usize, nv: usize, place: impl Fn(f64, f64) -> Vec3) -> TriMesh 
     }
 }
 
+/// A specimen's waviness, as no real one lies perfectly flat (and which folds form depends on
+/// it): the height offset, m, at angle `phi` about the specimen's centre, for angular modes
+/// 3..=10 with seeded amplitudes (up to 0.05 mm each) and phases. Smooth in angle, so it is the
+/// same specimen at any mesh resolution; callers scale it by how far out the point lies.
+pub fn waviness(seed: u64, phi: f64) -> f64 {
+    (3..=10u64)
+        .map(|m| {
+            let amplitude = 0.5e-4 * noise(seed, 2 * m);
+            let phase = std::f64::consts::PI * noise(seed, 2 * m + 1);
+            amplitude * (m as f64 * phi + phase).sin()
+        })
+        .sum()
+}
+
+/// Deterministic noise in [−1, 1] for number `i` of specimen `seed` (splitmix64).
+fn noise(seed: u64, i: u64) -> f64 {
+    let mut z = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ i.wrapping_add(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

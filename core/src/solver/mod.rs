@@ -374,6 +374,42 @@ impl Default for SolverSettings {
 }
 
 impl SolverSettings {
+    /// `method` at `substeps` a frame and `iterations` a substep, the rest at their defaults.
+    pub fn of(method: Method, substeps: usize, iterations: usize) -> Self {
+        SolverSettings {
+            method,
+            substeps,
+            iterations,
+            ..Default::default()
+        }
+    }
+
+    /// The first setting out of its range, as (its `[solver]` key, what it must be), or `None`.
+    /// Scene files and command-line flags are checked by this one rule, each worded by its reader.
+    pub fn invalid(&self) -> Option<(&'static str, String)> {
+        let counts = [
+            ("substeps", self.substeps),
+            ("iterations", self.iterations),
+            ("newton_iterations", self.newton_iterations),
+            ("max_iterations", self.max_iterations),
+        ];
+        if let Some((key, _)) = counts.iter().find(|(_, n)| *n == 0) {
+            return Some((key, "must be at least 1".into()));
+        }
+        for (key, t) in [
+            ("tolerance", self.tolerance),
+            ("newton_tolerance", self.newton_tolerance),
+        ] {
+            if !(t > 0.0 && t < 1.0) {
+                return Some((
+                    key,
+                    format!("must lie between 0 and 1 (a relative residual), not {t}"),
+                ));
+            }
+        }
+        None
+    }
+
     pub fn build(&self, model: &ClothModel) -> Box<dyn Solver> {
         match self.method {
             Method::Explicit => Box::new(ExplicitEuler::new(model)),

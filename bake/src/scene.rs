@@ -133,7 +133,7 @@ pub struct ClothSpec {
     #[serde(default = "default_preset")]
     pub preset: String,
     /// Per-parameter overrides of the preset.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "MaterialOverrides::is_empty")]
     pub material: MaterialOverrides,
     #[serde(default)]
     pub bending: BendingModel,
@@ -164,79 +164,34 @@ pub enum Pin {
     Group(String),
 }
 
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MaterialOverrides {
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub density: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stretch: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub shear: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub bending: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub bending_hysteresis: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub damping: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub friction: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub thickness: Option<f64>,
-    /// N/m: the weft's stretch stiffness (`stretch` is then the warp's).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stretch_weft: Option<f64>,
-    /// N·m: the weft's bending rigidity (`bending` is then the warp's).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub bending_weft: Option<f64>,
-    /// Degrees: the warp's angle to the mesh's U direction (45 for a bias cut).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub grain_angle: Option<f64>,
-    /// "triangles" (stretch and shear per triangle) or "edge-springs" (the seed's springs).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub membrane: Option<weft_core::material::Membrane>,
-    /// "linear" or "quintic" (the seed's near-inextensible law).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stretch_law: Option<weft_core::material::StretchLaw>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub quintic_strain: Option<f64>,
-    /// Measured M(K): `curvature` (1/m) and `moment` (N·m/m) points, or `polynomial`.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub bending_curve: Option<weft_core::material::BendingCurve>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub bending_curve_weft: Option<weft_core::material::BendingCurve>,
-    /// Measured F(φ): `angle` (degrees) and `force` (N/m) points, or `polynomial` (radians).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub shear_curve: Option<weft_core::material::ShearCurve>,
-}
+/// Per-parameter overrides of a cloth's preset (`[cloth.material]`): any `Material` field by its
+/// name, in a preset file's keys and units, merged over the preset's own. Kept as the table the
+/// user wrote, so `Material` is the one place its fields are listed; a key `Material` does not
+/// have, or a value of the wrong kind, is refused when the scene is read.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct MaterialOverrides(pub toml::Table);
 
 impl MaterialOverrides {
-    pub fn apply(&self, m: &Material) -> Material {
-        Material {
-            density: self.density.unwrap_or(m.density),
-            stretch: self.stretch.unwrap_or(m.stretch),
-            shear: self.shear.unwrap_or(m.shear),
-            bending: self.bending.unwrap_or(m.bending),
-            bending_hysteresis: self.bending_hysteresis.unwrap_or(m.bending_hysteresis),
-            damping: self.damping.unwrap_or(m.damping),
-            friction: self.friction.unwrap_or(m.friction),
-            thickness: self.thickness.unwrap_or(m.thickness),
-            stretch_weft: self.stretch_weft.or(m.stretch_weft),
-            bending_weft: self.bending_weft.or(m.bending_weft),
-            grain_angle: self.grain_angle.unwrap_or(m.grain_angle),
-            membrane: self.membrane.unwrap_or(m.membrane),
-            stretch_law: self.stretch_law.unwrap_or(m.stretch_law),
-            quintic_strain: self.quintic_strain.or(m.quintic_strain),
-            bending_curve: self
-                .bending_curve
-                .clone()
-                .or_else(|| m.bending_curve.clone()),
-            bending_curve_weft: self
-                .bending_curve_weft
-                .clone()
-                .or_else(|| m.bending_curve_weft.clone()),
-            shear_curve: self.shear_curve.clone().or_else(|| m.shear_curve.clone()),
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Overrides parameter `key` (a `Material` field) with `value`.
+    pub fn set(&mut self, key: &str, value: impl Into<toml::Value>) {
+        self.0.insert(key.to_string(), value.into());
+    }
+
+    /// `m` with these overrides: each key replaces the preset's value (a curve as a whole).
+    pub fn apply(&self, m: &Material) -> Result<Material, String> {
+        if self.0.is_empty() {
+            return Ok(m.clone());
         }
+        let mut merged = toml::Table::try_from(m).map_err(|e| e.to_string())?;
+        merged.extend(self.0.iter().map(|(k, v)| (k.clone(), v.clone())));
+        merged
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_string())
     }
 }
 
@@ -566,8 +521,8 @@ impl Scene {
                 scene.fps
             );
         }
-        if scene.solver.substeps == 0 {
-            bail!("{}: [solver] substeps must be at least 1", file.display());
+        if let Some((key, must)) = scene.solver.invalid() {
+            bail!("{}: [solver] {key} {must}", file.display());
         }
         if scene.cloths.is_empty() {
             bail!("{}: the scene has no [[cloth]]", file.display());
@@ -584,6 +539,17 @@ impl Scene {
                 file.display(),
                 scene.output.scale
             );
+        }
+        for c in &scene.cloths {
+            // Which preset is not known before the presets are loaded: any full material
+            // shows an unknown key or a value of the wrong kind.
+            if let Err(e) = c.material.apply(&Material::cotton()) {
+                bail!(
+                    "{}: cloth `{}`: [cloth.material]: {e}",
+                    file.display(),
+                    c.name
+                );
+            }
         }
         Ok(scene)
     }
@@ -642,7 +608,10 @@ impl Scene {
             let preset = library
                 .get(&spec.preset)
                 .with_context(|| format!("cloth `{}`", spec.name))?;
-            let material = spec.material.apply(&preset.material);
+            let material = spec
+                .material
+                .apply(&preset.material)
+                .map_err(|e| anyhow::anyhow!("cloth `{}`: [cloth.material]: {e}", spec.name))?;
             let resolve = |list: &[Pin]| -> Result<Vec<u32>> {
                 let mut out = Vec::new();
                 for p in list {
@@ -769,5 +738,62 @@ fn located(text: &str, e: &toml::de::Error) -> String {
             format!("line {line}, column {column}: {message}")
         }
         None => message,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(extra: &str) -> Result<Scene> {
+        let text = format!("[[cloth]]\nname = \"c\"\nmesh = \"c.obj\"\n{extra}");
+        Scene::parse(Path::new("scene.toml"), &text)
+    }
+
+    #[test]
+    fn every_solver_setting_is_checked_when_the_scene_is_read() {
+        assert!(parse("").is_ok());
+        for (setting, key) in [
+            ("substeps = 0", "substeps"),
+            ("iterations = 0", "iterations"),
+            ("newton_iterations = 0", "newton_iterations"),
+            ("tolerance = 2.0", "tolerance"),
+        ] {
+            // `[solver]` after the cloth's keys: its own table.
+            let e = parse(&format!("[solver]\n{setting}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("scene.toml") && e.contains(&format!("[solver] {key} ")),
+                "{setting}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn material_overrides_merge_over_the_preset_and_unknown_keys_are_refused() {
+        let scene = parse("[cloth.material]\ndensity = 0.3\nbending = 2\n").unwrap();
+        let cotton = Material::cotton();
+        let m = scene.cloths[0].material.apply(&cotton).unwrap();
+        assert_eq!(
+            m,
+            Material {
+                density: 0.3,
+                bending: 2.0,
+                ..cotton.clone()
+            }
+        );
+        let e = parse("[cloth.material]\nstiffnes = 3.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("cloth `c`") && e.contains("stiffnes") && e.contains("bending_hysteresis"),
+            "{e}"
+        );
+        let e = parse("[cloth.material]\nbending = \"soft\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bending") || e.contains("f64"), "{e}");
+        assert_eq!(MaterialOverrides::default().apply(&cotton).unwrap(), cotton);
     }
 }

@@ -15,10 +15,10 @@
 
 use std::time::Instant;
 
+use crate::mesh::{sheet, TriMesh};
+use crate::solver::Air;
+use crate::{BendingModel, ClothModel, Material, SolverSettings, Unstable, Vec3, World};
 use serde::Serialize;
-use weft_core::mesh::{sheet, TriMesh};
-use weft_core::solver::Air;
-use weft_core::{BendingModel, ClothModel, Material, SolverSettings, Unstable, Vec3, World};
 
 /// What a reference run measured.
 #[derive(Clone, Debug, Serialize)]
@@ -45,26 +45,42 @@ pub const NAMES: &[&str] = &[
     "free-fall",
 ];
 
+/// Why a reference did not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ReferenceError {
+    #[error("unknown reference `{0}` (known: {known})", known = NAMES.join(", "))]
+    Unknown(String),
+    #[error("reference `{0}` has no model of its own")]
+    NoModel(String),
+    #[error(transparent)]
+    Unstable(#[from] Unstable),
+}
+
 /// The model reference `name` simulates at `segments` (for step-size estimates).
-pub fn model(name: &str, segments: usize) -> anyhow::Result<ClothModel> {
+pub fn model(name: &str, segments: usize) -> Result<ClothModel, ReferenceError> {
     Ok(match name {
         "catenary" => catenary_model(segments, 1.2).1,
         "cantilever" => cantilever_model(segments).1,
         "hysteresis" => hysteresis_cantilever_model(segments, HYSTERESIS).1,
         "stretch" => stretch_model(segments).1,
-        other => anyhow::bail!("no model for reference `{other}`"),
+        other if NAMES.contains(&other) => return Err(ReferenceError::NoModel(other.into())),
+        other => return Err(ReferenceError::Unknown(other.into())),
     })
 }
 
 /// Runs reference `name` at `segments` elements along the strip.
-pub fn run(name: &str, settings: &SolverSettings, segments: usize) -> anyhow::Result<Outcome> {
+pub fn run(
+    name: &str,
+    settings: &SolverSettings,
+    segments: usize,
+) -> Result<Outcome, ReferenceError> {
     Ok(match name {
         "catenary" => catenary(settings, segments, 1.2)?,
         "cantilever" => cantilever(settings, segments)?,
         "hysteresis" => hysteresis_cantilever(settings, segments, HYSTERESIS)?,
         "stretch" => static_stretch(settings, segments)?,
         "free-fall" => free_fall(settings, segments)?,
-        other => anyhow::bail!("unknown reference `{other}` (known: {})", NAMES.join(", ")),
+        other => return Err(ReferenceError::Unknown(other.into())),
     })
 }
 
@@ -500,6 +516,35 @@ pub fn free_fall(settings: &SolverSettings, segments: usize) -> Result<Outcome, 
         start,
         frames,
     ))
+}
+
+/// The swinging sheet of `weft stability`: frames of the swing, at 25 fps.
+pub const SWING_FRAMES: usize = 10;
+/// Side of the swinging sheet, m.
+pub const SWING_SIZE: f64 = 0.5;
+
+/// The swinging sheet (the stability map's): 8 × 8 quads of `stiffness`, cotton otherwise, no damping (so that what
+/// damps is the method), pinned along x = 0.
+pub fn sheet_model(stiffness: f64, damping: f64) -> ClothModel {
+    let mesh = sheet(8, 8, |u, v| Vec3::new(u * SWING_SIZE, 1.0, v * SWING_SIZE));
+    let material = Material {
+        stretch: stiffness,
+        damping,
+        ..Material::cotton()
+    };
+    let pins = mesh.groups["edge_u0"].clone();
+    ClothModel::new(&mesh, &material, &pins, BendingModel::default()).expect("valid sheet")
+}
+
+/// Swings the sheet for `SWING_FRAMES` frames with `settings`; the final positions, or why it failed.
+pub fn swing(model: &ClothModel, settings: &SolverSettings) -> Result<Vec<Vec3>, String> {
+    let mut w = World::new(Vec3::new(0.0, -9.81, 0.0), Vec::new(), settings.clone());
+    w.air = Air::vacuum();
+    w.add_cloth("sheet", model.clone());
+    for _ in 0..SWING_FRAMES {
+        w.step_frame(1.0 / 25.0).map_err(|e| e.cause)?;
+    }
+    Ok(w.cloths[0].state.positions.clone())
 }
 
 #[cfg(test)]

@@ -221,7 +221,7 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
 }
 
 /// Specimen `seed` of the tablecloth: the reference scene with the cloth given the drapemeter
-/// specimens' waviness (`textile::waviness`), growing as the square of the distance beyond the
+/// specimens' waviness (`weft_core::mesh::waviness`), growing as the square of the distance beyond the
 /// tabletop's rim to ±0.2 mm at the corners. Which folds form is chaotic (a 0.1 mm change picks
 /// others), so one run's drape is one sample; the ensemble over seeds is what converges. Seed 0
 /// is the flat cloth of `tablecloth`.
@@ -233,7 +233,7 @@ pub fn tablecloth_specimen(n: usize, seed: u64) -> Result<(Scene, ImportedMesh)>
             let r = (p.x * p.x + p.z * p.z).sqrt();
             if r > rim {
                 let reach = (r - rim) / (corner - rim);
-                p.y += reach * reach * crate::textile::waviness(seed, p.z.atan2(p.x));
+                p.y += reach * reach * weft_core::mesh::waviness(seed, p.z.atan2(p.x));
             }
         }
     }

@@ -16,7 +16,8 @@ use serde::Serialize;
 use weft_core::solver::explicit::stable_step;
 use weft_core::{Method, SolverSettings, Vec3};
 
-use crate::{bench, references};
+use crate::bench;
+use weft_core::references;
 
 /// The scenes `weft chart` knows.
 pub const SCENES: &[&str] = &["tablecloth", "cantilever", "hysteresis", "catenary"];
@@ -158,7 +159,7 @@ pub fn run(
     let tablecloth = scene == "tablecloth";
     // The model (for explicit Euler's stable step) and, for the tablecloth, the converged runs.
     let (model, converged) = if tablecloth {
-        let (_, mesh) = crate::demo::tablecloth(subdivisions)?;
+        let (_, mesh) = weft_bake::demo::tablecloth(subdivisions)?;
         let model = weft_core::ClothModel::new(
             &mesh.mesh,
             &weft_presets::get("cotton")?.material,

@@ -12,14 +12,9 @@ use anyhow::{Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
-use weft_core::mesh::sheet;
-use weft_core::solver::Air;
-use weft_core::{BendingModel, ClothModel, Material, Method, SolverSettings, Vec3, World};
+use weft_core::{Method, SolverSettings};
 
-/// Frames of the swing, at 25 fps.
-pub const FRAMES: usize = 10;
-/// Side of the sheet, m.
-pub const SIZE: f64 = 0.5;
+pub use weft_core::references::{sheet_model, swing, SWING_FRAMES as FRAMES, SWING_SIZE as SIZE};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -40,30 +35,6 @@ pub struct Cell {
     pub verdict: Verdict,
     /// RMS distance of the final positions from the converged run, as a fraction of the size.
     pub error: f64,
-}
-
-/// The sheet of the map: 8 × 8 quads of `stiffness`, cotton otherwise, no damping (so that what
-/// damps is the method), pinned along x = 0.
-pub fn sheet_model(stiffness: f64, damping: f64) -> ClothModel {
-    let mesh = sheet(8, 8, |u, v| Vec3::new(u * SIZE, 1.0, v * SIZE));
-    let material = Material {
-        stretch: stiffness,
-        damping,
-        ..Material::cotton()
-    };
-    let pins = mesh.groups["edge_u0"].clone();
-    ClothModel::new(&mesh, &material, &pins, BendingModel::default()).expect("valid sheet")
-}
-
-/// Swings the sheet for `FRAMES` frames with `settings`; the final positions, or why it failed.
-pub fn swing(model: &ClothModel, settings: &SolverSettings) -> Result<Vec<Vec3>, String> {
-    let mut w = World::new(Vec3::new(0.0, -9.81, 0.0), Vec::new(), settings.clone());
-    w.air = Air::vacuum();
-    w.add_cloth("sheet", model.clone());
-    for _ in 0..FRAMES {
-        w.step_frame(1.0 / 25.0).map_err(|e| e.cause)?;
-    }
-    Ok(w.cloths[0].state.positions.clone())
 }
 
 /// The stiffnesses and substep counts of the map.

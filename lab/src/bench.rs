@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::Serialize;
 use weft_core::metrics;
 
-use crate::{bake, demo};
+use weft_bake::{bake, demo};
 
 /// One benchmark run.
 #[derive(Clone, Debug, Serialize)]
@@ -55,7 +55,7 @@ pub fn cpu_seconds() -> f64 {
 /// Runs the tablecloth at `n` subdivisions; `configure` may change the scene (solver, substeps).
 pub fn tablecloth(
     n: usize,
-    configure: impl FnOnce(&mut crate::scene::Scene),
+    configure: impl FnOnce(&mut weft_bake::scene::Scene),
 ) -> anyhow::Result<BenchResult> {
     Ok(tablecloth_with_positions(n, configure)?.0)
 }
@@ -63,7 +63,7 @@ pub fn tablecloth(
 /// `tablecloth`, also returning the final positions.
 pub fn tablecloth_with_positions(
     n: usize,
-    configure: impl FnOnce(&mut crate::scene::Scene),
+    configure: impl FnOnce(&mut weft_bake::scene::Scene),
 ) -> anyhow::Result<(BenchResult, Vec<weft_core::Vec3>)> {
     tablecloth_specimen(n, 0, configure)
 }
@@ -72,7 +72,7 @@ pub fn tablecloth_with_positions(
 pub fn tablecloth_specimen(
     n: usize,
     seed: u64,
-    configure: impl FnOnce(&mut crate::scene::Scene),
+    configure: impl FnOnce(&mut weft_bake::scene::Scene),
 ) -> anyhow::Result<(BenchResult, Vec<weft_core::Vec3>)> {
     let (mut scene, mesh) = demo::tablecloth_specimen(n, seed)?;
     configure(&mut scene);
@@ -169,7 +169,7 @@ pub fn export(n: usize, frames: usize, dir: &std::path::Path) -> anyhow::Result<
     let (_, imported) = demo::tablecloth(n)?;
     let rest = bake::as_f32(&imported.mesh.positions);
     let fps = 25.0;
-    let cache = crate::caches::Cache {
+    let cache = weft_bake::caches::Cache {
         vertices: rest.len(),
         times: (0..frames).map(|k| (k as f64 / fps) as f32).collect(),
         frames: (0..frames)
@@ -193,7 +193,7 @@ pub fn export(n: usize, frames: usize, dir: &std::path::Path) -> anyhow::Result<
     ] {
         let path = dir.join(name);
         let t = Instant::now();
-        crate::caches::write(&path, &cache, fps, Some(&imported.file_faces))?;
+        weft_bake::caches::write(&path, &cache, fps, Some(&imported.file_faces))?;
         let seconds = t.elapsed().as_secs_f64();
         let mut bytes = size_on_disk(&path);
         if format == "mcc" {
@@ -215,9 +215,9 @@ pub fn export(n: usize, frames: usize, dir: &std::path::Path) -> anyhow::Result<
 
 /// The tablecloth's tabletop as a fixed rapier rigid body instead of a static collider: the
 /// same contact, with the two-way coupling running (to time what it costs).
-pub fn make_table_rigid(scene: &mut crate::scene::Scene) {
+pub fn make_table_rigid(scene: &mut weft_bake::scene::Scene) {
     let top = scene.colliders.remove(0);
-    scene.bodies.push(crate::scene::BodySpec {
+    scene.bodies.push(weft_bake::scene::BodySpec {
         name: top.name,
         shape: top.shape,
         radius: top.radius,
@@ -253,7 +253,7 @@ pub struct SceneResult {
 pub fn scene(
     name: &str,
     n: usize,
-    configure: impl FnOnce(&mut crate::scene::Scene),
+    configure: impl FnOnce(&mut weft_bake::scene::Scene),
 ) -> anyhow::Result<SceneResult> {
     let (mut scene, mesh) = demo::scene_and_mesh(name, n)?;
     configure(&mut scene);

@@ -1,0 +1,33 @@
+//! The quasi-Newton solver (`method = "quasi-newton"`, experimental) against theory: what it
+//! meets and where it fails. Its guarantees on scenes are in the workspace's `tests/`.
+
+use weft_core::references;
+use weft_core::{Method, SolverSettings};
+
+fn settings(substeps: usize, iterations: usize) -> SolverSettings {
+    SolverSettings::of(Method::QuasiNewton, substeps, iterations)
+}
+
+/// Free fall is exact (the iteration starts at the Newmark prediction, where G = 0), and with
+/// enough iterations it meets the static references: the catenary within 1 % and the
+/// 20-segment cantilever within 3 % of the elastica at 4 substeps × 20 iterations.
+#[test]
+fn quasi_newton_falls_exactly_and_meets_the_static_references() {
+    let fall = references::free_fall(&settings(1, 10), 8).unwrap();
+    assert!(fall.relative_error < 1e-9, "{fall:?}");
+    let sag = references::catenary(&settings(4, 20), 20, 1.2).unwrap();
+    assert!(sag.relative_error < 0.01, "{sag:?}");
+    let tip = references::cantilever(&settings(4, 20), 20).unwrap();
+    assert!(tip.relative_error < 0.03, "{tip:?}");
+}
+
+/// Where it fails (README, Solvers): at one substep of ten iterations a frame the soft bending
+/// of a cantilever does not converge within the step (its constant matrix carries the yarns'
+/// stiffness in every direction), and the strip ends far from the elastica, or goes unstable.
+#[test]
+fn quasi_newton_fails_the_cantilever_at_one_substep() {
+    match references::cantilever(&settings(1, 10), 20) {
+        Ok(tip) => assert!(tip.relative_error > 0.1, "{tip:?}"),
+        Err(unstable) => assert!(unstable.remedy.contains("substeps"), "{unstable:?}"),
+    }
+}
