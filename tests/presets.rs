@@ -239,7 +239,7 @@ force = [0.0, 1.5, 5.0, 12.0]
     }
 }
 
-/// The seed's quintic stretch law: a strip hanging under its own weight, tension T(y) =
+/// Stadler's (2005) quintic stretch law: a strip hanging under its own weight, tension T(y) =
 /// ρ g (H − y) = E ε₀ (ε/ε₀)⁴, lengthens by ∫ ε dy = ε₀ (ρ g / E ε₀)^¼ H^{5/4} / (5/4), which
 /// is much more than the linear law's ρ g H² / 2E: the quintic is soft below ε₀.
 #[test]

@@ -196,7 +196,7 @@ pub fn flag(n: usize) -> Result<(Scene, ImportedMesh)> {
     Ok((s, imported(mesh, "flag")))
 }
 
-/// The reference scene (`shared/scenes/tablecloth.md`): a 2.40 m cotton square at y = 1.10,
+/// The reference scene (`docs/tablecloth.md`): a 2.40 m cotton square at y = 1.10,
 /// subdivided `n` times a side, dropped onto a 0.90 m-radius tabletop (top face y = 0.90,
 /// friction 0.8) for 100 frames at 25 fps.
 pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {

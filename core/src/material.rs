@@ -74,7 +74,7 @@ pub enum Membrane {
     /// shear curve means what it says.
     #[default]
     Triangles,
-    /// A spring per edge (the seed's particle model). The edges also carry shear, so a sheet
+    /// A spring per edge (Stadler's 2005 particle model). The edges also carry shear, so a sheet
     /// shears with about 3/8 of its stretch stiffness besides `shear`: for cotton 15 times its
     /// measured shear rigidity. A coarse mesh then locks (it cannot fold without shearing) and
     /// drapes too stiffly: cotton on the drapemeter gives 63.5 % at 19 rings, 55.0 % at 41.
@@ -94,7 +94,7 @@ pub enum StretchLaw {
     /// T = E ε.
     #[default]
     Linear,
-    /// The seed's near-inextensible law (Formulas 4, 5, 14): T = E ε₀ (ε/ε₀)⁴ in tension, and in
+    /// Stadler's (2005) near-inextensible law (Formulas 4, 5, 14): T = E ε₀ (ε/ε₀)⁴ in tension, and in
     /// compression the repelling T = −E ε₀ (|ε|/ε₀)⁴ (5 + 4ε) / (5 (1 + ε)²), which grows
     /// without bound as an edge shrinks to nothing. ε₀ is `quintic_strain`.
     Quintic,

@@ -141,7 +141,7 @@ pub fn shadow_area(triangles: &[[u32; 3]], x: &[Vec3], cell: f64) -> f64 {
     covered.iter().filter(|&&c| c).count() as f64 * cell * cell
 }
 
-/// The seed's Formula 1 (Cusick): D = (A − πR²) / (A₀ − πR²) × 100 %, with A the shadow area,
+/// Stadler's (2005) Formula 1 (Cusick): D = (A − πR²) / (A₀ − πR²) × 100 %, with A the shadow area,
 /// R the support's radius and A₀ the flat cloth's area.
 pub fn drape_coefficient(shadow: f64, support_radius: f64, flat_area: f64) -> f64 {
     let support = std::f64::consts::PI * support_radius * support_radius;

@@ -28,7 +28,7 @@ pub enum BendingModel {
     /// grid's diagonals, while a free strip relaxes through folds along the diagonals).
     Hinges,
     /// A spring to the next-but-one particle along straight mesh lines: the layout of the four
-    /// packages in the seed thesis (section 4.3.1), for quad meshes. Bend springs have no linear
+    /// packages in Stadler (2005, section 4.3.1), for quad meshes. Bend springs have no linear
     /// stiffness about the flat state, so they under-resist small curvatures.
     BendSprings,
     /// No bending resistance (a catenary net).

@@ -39,7 +39,7 @@ pub fn run(target: &str, data: &[u8]) {
         }
         "scene" => {
             if let Ok(text) = std::str::from_utf8(data) {
-                let _ = weft::scene::Scene::parse(path, text);
+                let _ = weft_bake::scene::Scene::parse(path, text);
             }
         }
         other => panic!("no fuzz target `{other}`"),

@@ -1,5 +1,5 @@
 //! `weft bench`: the reference scene at several resolutions, simulation only, with the numbers
-//! of `shared/scenes/tablecloth.md` (drape coefficient, lowest vertex, penetration, strain, speed).
+//! of `docs/tablecloth.md` (drape coefficient, lowest vertex, penetration, strain, speed).
 
 use std::time::Instant;
 
@@ -22,7 +22,7 @@ pub struct BenchResult {
     pub cpu_s: f64,
     pub ms_per_frame: f64,
     pub linear_iterations: usize,
-    /// The seed's Formula 1, %.
+    /// Stadler's (2005) Formula 1, %.
     pub drape_coefficient: f64,
     pub lowest_vertex_m: f64,
     /// Deepest a particle went into the tabletop over the whole run, m.

@@ -122,7 +122,7 @@ pub struct CusickTest {
     /// Rings of the specimen's mesh (its resolution) and its particles.
     pub rings: usize,
     pub particles: usize,
-    /// The seed's Formula 1: (A_shadow − A_disc) / (A_specimen − A_disc) × 100 %, the mean over
+    /// Stadler's (2005) Formula 1: (A_shadow − A_disc) / (A_specimen − A_disc) × 100 %, the mean over
     /// the specimens.
     pub drape_coefficient: f64,
     /// Each specimen's coefficient.

@@ -44,7 +44,7 @@ pub struct Coupling<'a> {
 /// normal and A its area:
 /// - `pressure` (default): f = −(½ ρ C_d |u·n| + η) A (u·n) n, the pressure on a plate, along
 ///   its normal (what lifts a flag and flutters it);
-/// - `formula-17`: the seed's Formula 17, F = C₃ A |n·U| U with U = −u and C₃ = ½ ρ C_d: drag
+/// - `formula-17`: Stadler's (2005) Formula 17, F = C₃ A |n·U| U with U = −u and C₃ = ½ ρ C_d: drag
 ///   along the relative wind, proportional to the area it sees (plus η A (u·n) n).
 ///
 /// `density = 0` and `viscosity = 0` is vacuum. A large η settles a scene to its static
