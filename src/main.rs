@@ -351,16 +351,40 @@ fn format_choice(s: &str) -> Result<Vec<Format>, String> {
     }
 }
 
-fn bake_command(a: BakeArgs) -> Result<()> {
-    // What must be set before the models are built.
-    let edit = |s: &mut Scene| {
-        if let Some(l) = a.edge_length {
-            for c in &mut s.cloths {
-                c.edge_length = Some(l);
-            }
+/// Every override `weft bake`'s flags make, applied to the scene's data before anything is built
+/// (a flag out of range is refused by its own name).
+fn overrides(a: &BakeArgs, s: &mut Scene) -> Result<()> {
+    if let Some(l) = a.edge_length {
+        for c in &mut s.cloths {
+            c.edge_length = Some(l);
         }
-    };
-    let mut loaded: LoadedScene = match (&a.scene, &a.demo) {
+    }
+    a.solver.apply(s)?;
+    if let Some(f) = a.frames {
+        s.frames = f;
+    }
+    if let Some(up) = a.up {
+        s.output.up = up;
+    }
+    if let Some(scale) = a.scale {
+        if !(scale.is_finite() && scale > 0.0) {
+            bail!("--scale must be a positive number of units per metre, got {scale}");
+        }
+        s.output.scale = scale;
+    }
+    if let Some(formats) = &a.format {
+        let chosen: Result<Vec<Vec<Format>>, String> =
+            formats.iter().map(|f| format_choice(f)).collect();
+        s.output.formats = chosen
+            .map_err(|e| anyhow::anyhow!("--format: {e}"))?
+            .concat();
+    }
+    Ok(())
+}
+
+fn bake_command(a: BakeArgs) -> Result<()> {
+    let edit = |s: &mut Scene| overrides(&a, s);
+    let loaded: LoadedScene = match (&a.scene, &a.demo) {
         (Some(path), _) => Scene::load_edited(path, &a.presets, edit)?,
         (None, Some(name)) => {
             if let Some(dir) = &a.write_scene {
@@ -368,12 +392,12 @@ fn bake_command(a: BakeArgs) -> Result<()> {
             }
             let (mut scene, mesh) = demo::scene_and_mesh(name, a.subdivisions)?;
             scene.presets = a.presets.clone();
-            edit(&mut scene);
+            edit(&mut scene)?;
+            scene.validate().map_err(anyhow::Error::msg)?;
             scene.build(vec![mesh])?
         }
         (None, None) => unreachable!("clap requires a scene or --demo"),
     };
-    a.solver.apply(&mut loaded.scene)?;
     for w in loaded
         .cloths
         .iter()
@@ -382,26 +406,6 @@ fn bake_command(a: BakeArgs) -> Result<()> {
     {
         eprintln!("warning: {w}");
     }
-    if let Some(f) = a.frames {
-        loaded.scene.frames = f;
-    }
-    if let Some(up) = a.up {
-        loaded.scene.output.up = up;
-    }
-    if let Some(scale) = a.scale {
-        if !(scale.is_finite() && scale > 0.0) {
-            bail!("--scale must be a positive number of units per metre, got {scale}");
-        }
-        loaded.scene.output.scale = scale;
-    }
-    if let Some(formats) = &a.format {
-        let chosen: Result<Vec<Vec<Format>>, String> =
-            formats.iter().map(|f| format_choice(f)).collect();
-        loaded.scene.output.formats = chosen
-            .map_err(|e| anyhow::anyhow!("--format: {e}"))?
-            .concat();
-    }
-    // Solvers are built from the settings when the world is made, so overrides apply here.
     let options = weft::checkpoint::Options {
         every: match a.checkpoint_every {
             None => weft::checkpoint::Every::Seconds(30.0),
@@ -466,10 +470,11 @@ fn write_scene(
     name: &str,
     subdivisions: usize,
     dir: &PathBuf,
-    edit: impl FnOnce(&mut Scene),
+    edit: impl FnOnce(&mut Scene) -> Result<()>,
 ) -> Result<()> {
     let (mut scene, mesh) = demo::scene_and_mesh(name, subdivisions)?;
-    edit(&mut scene);
+    edit(&mut scene)?;
+    scene.validate().map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let rest = bake::as_f32(&mesh.mesh.positions);
     weft_exporters::obj::write(

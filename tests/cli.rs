@@ -476,3 +476,50 @@ fn oversized_requests_are_refused_with_an_estimate() {
         &["cloth `tablecloth`", "particles", "edge_length"],
     );
 }
+
+/// Every flag is applied to the scene's data before it is checked and built, so a demo written
+/// with `--write-scene` holds the flags given with it, and a flag out of range is refused by
+/// its name even when the scene would be fine.
+#[test]
+fn flags_are_overrides_of_the_scene_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("scene");
+    let out = weft(&[
+        "bake",
+        "--demo",
+        "tablecloth",
+        "--subdivisions",
+        "4",
+        "--substeps",
+        "3",
+        "--frames",
+        "7",
+        "--format",
+        "mdd,usd",
+        "--up",
+        "z",
+        "--write-scene",
+        folder.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let file = folder.join("tablecloth.toml");
+    let scene = weft::scene::Scene::parse(&file, &std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!((scene.solver.substeps, scene.frames), (3, 7));
+    assert_eq!(
+        scene.output.formats,
+        vec![weft::exporters::Format::Mdd, weft::exporters::Format::Usd]
+    );
+    assert_eq!(scene.output.up, weft::exporters::Up::Z);
+    refused(
+        &[
+            "bake",
+            file.to_str().unwrap(),
+            "--newton-iterations",
+            "0",
+            "-o",
+            dir.path().join("out").to_str().unwrap(),
+        ],
+        1,
+        &["--newton-iterations"],
+    );
+}

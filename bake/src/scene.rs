@@ -514,44 +514,41 @@ impl Scene {
     pub fn parse(file: &Path, text: &str) -> Result<Scene> {
         let scene: Scene = toml::from_str(text)
             .map_err(|e| anyhow::anyhow!("{}: {}", file.display(), located(text, &e)))?;
-        if !(scene.fps.is_finite() && scene.fps > 0.0) {
-            bail!(
-                "{}: fps must be positive, got {}",
-                file.display(),
-                scene.fps
-            );
+        scene
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+        Ok(scene)
+    }
+
+    /// The one check of a scene's data, made once it holds every override (a scene file's
+    /// reader and the command line both end here): what is out of range, named by its key.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.fps.is_finite() && self.fps > 0.0) {
+            return Err(format!("fps must be positive, got {}", self.fps));
         }
-        if let Some((key, must)) = scene.solver.invalid() {
-            bail!("{}: [solver] {key} {must}", file.display());
+        if let Some((key, must)) = self.solver.invalid() {
+            return Err(format!("[solver] {key} {must}"));
         }
-        if scene.cloths.is_empty() {
-            bail!("{}: the scene has no [[cloth]]", file.display());
+        if self.cloths.is_empty() {
+            return Err("the scene has no [[cloth]]".into());
         }
-        if scene.wind_keys.windows(2).any(|w| w[1].time <= w[0].time) {
-            bail!(
-                "{}: [[wind]] keys must be in increasing time",
-                file.display()
-            );
+        if self.wind_keys.windows(2).any(|w| w[1].time <= w[0].time) {
+            return Err("[[wind]] keys must be in increasing time".into());
         }
-        if !(scene.output.scale.is_finite() && scene.output.scale > 0.0) {
-            bail!(
-                "{}: [output] scale must be a positive number of units per metre, got {}",
-                file.display(),
-                scene.output.scale
-            );
+        if !(self.output.scale.is_finite() && self.output.scale > 0.0) {
+            return Err(format!(
+                "[output] scale must be a positive number of units per metre, got {}",
+                self.output.scale
+            ));
         }
-        for c in &scene.cloths {
+        for c in &self.cloths {
             // Which preset is not known before the presets are loaded: any full material
             // shows an unknown key or a value of the wrong kind.
             if let Err(e) = c.material.apply(&Material::cotton()) {
-                bail!(
-                    "{}: cloth `{}`: [cloth.material]: {e}",
-                    file.display(),
-                    c.name
-                );
+                return Err(format!("cloth `{}`: [cloth.material]: {e}", c.name));
             }
         }
-        Ok(scene)
+        Ok(())
     }
 
     /// Reads a scene file and everything it refers to.
@@ -561,15 +558,16 @@ impl Scene {
 
     /// `load`, with more preset folders (from the command line) after the scene's own.
     pub fn load_with_presets(path: &Path, extra_presets: &[PathBuf]) -> Result<LoadedScene> {
-        Scene::load_edited(path, extra_presets, |_| {})
+        Scene::load_edited(path, extra_presets, |_| Ok(()))
     }
 
-    /// `load_with_presets`, with `edit` applied to the scene before its models are built (for
-    /// overrides such as `edge_length` that change the model).
+    /// `load_with_presets`, with `edit` (every override: the command line's) applied to the
+    /// scene's data, then the one validation, then the models built: file → data → overrides →
+    /// check → `LoadedScene`.
     pub fn load_edited(
         path: &Path,
         extra_presets: &[PathBuf],
-        edit: impl FnOnce(&mut Scene),
+        edit: impl FnOnce(&mut Scene) -> Result<()>,
     ) -> Result<LoadedScene> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read scene file {}", path.display()))?;
@@ -588,7 +586,10 @@ impl Scene {
             }
         }
         scene.presets.extend_from_slice(extra_presets);
-        edit(&mut scene);
+        edit(&mut scene)?;
+        scene
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         scene.build(meshes)
     }
 
