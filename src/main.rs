@@ -312,6 +312,13 @@ fn main() {
             weft::protocol::error(&e);
         }
         eprintln!("error: {}", weft::protocol::message(&e));
+        // The core says what would hold as settings; here they are flags.
+        if let Some(u) = e
+            .chain()
+            .find_map(|c| c.downcast_ref::<weft_core::Unstable>())
+        {
+            eprintln!("  on the command line: {}", u.remedy.words(true));
+        }
         std::process::exit(1);
     }
 }

@@ -95,7 +95,9 @@ pub fn error(e: &anyhow::Error) {
             "frame": u.frame,
             "cloth": u.cloth,
             "cause": u.cause,
-            "remedy": u.remedy,
+            "remedy": u.remedy.to_string(),
+            // The same remedy as settings, for a host to offer as a button.
+            "remedy_settings": u.remedy,
         });
     }
     emit(line);

@@ -27,7 +27,7 @@ pub use mesh::{MeshIssue, TriMesh};
 pub use model::{BendingModel, ClothModel, ModelError};
 pub use solver::{Air, Method, Solver, SolverSettings, StepStats};
 pub use state::ClothState;
-pub use world::{FrameStats, StabilityLimits, Unstable, World};
+pub use world::{FrameStats, Remedy, StabilityLimits, Unstable, World};
 
 /// weft's vector type: metres (or m/s, N), f64.
 pub type Vec3 = nalgebra::Vector3<f64>;

@@ -69,7 +69,88 @@ pub struct Unstable {
     pub frame: usize,
     pub cloth: String,
     pub cause: String,
-    pub remedy: String,
+    pub remedy: Box<Remedy>,
+}
+
+/// What would let an unstable bake hold, as settings: the scene file and the command line each
+/// word it in their own terms (`Display` gives the scene file's `[solver]` keys).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Remedy {
+    /// Substeps a frame to raise to.
+    pub substeps: usize,
+    /// Whether that is the least that holds (explicit Euler's step bound), not a doubling.
+    pub substeps_at_least: bool,
+    /// Or iterations a substep above this (position-based solvers, quasi-Newton).
+    pub iterations_above: Option<usize>,
+    /// Or linear-solver iterations above this (implicit Euler).
+    pub max_iterations_above: Option<usize>,
+    /// Or one of these methods.
+    pub methods: Vec<Method>,
+    /// The largest stable step, s, where it is known (explicit Euler).
+    pub stable_step: Option<f64>,
+    /// Whether pins and colliders may be squeezing the cloth between them.
+    pub check_constraints: bool,
+}
+
+impl Remedy {
+    /// The remedy in words: as `[solver]` keys of a scene file, or as `weft bake`'s flags.
+    pub fn words(&self, flags: bool) -> String {
+        let key = |name: &str| {
+            if flags {
+                format!("--{}", name.replace('_', "-"))
+            } else {
+                format!("[solver] {name}")
+            }
+        };
+        let mut text = String::new();
+        if let Some(h) = self.stable_step {
+            text.push_str(&format!(
+                "explicit Euler is stable only below h = {h:.2e} s here: "
+            ));
+        }
+        text.push_str(&format!(
+            "raise {} to {}{}",
+            key("substeps"),
+            if self.substeps_at_least {
+                "at least "
+            } else {
+                ""
+            },
+            self.substeps
+        ));
+        let mut or = Vec::new();
+        if let Some(n) = self.max_iterations_above {
+            or.push(format!("{} above {n}", key("max_iterations")));
+        }
+        if let Some(n) = self.iterations_above {
+            or.push(format!("{} above {n}", key("iterations")));
+        }
+        if !self.methods.is_empty() {
+            let names: Vec<String> = self
+                .methods
+                .iter()
+                .map(|m| format!("\"{}\"", m.name()))
+                .collect();
+            or.push(format!(
+                "switch to {} {}",
+                if flags { "--solver" } else { "method =" },
+                names.join(" or ")
+            ));
+        }
+        if !or.is_empty() {
+            text.push_str(&format!(", or {}", or.join(", or ")));
+        }
+        if self.check_constraints {
+            text.push_str(", or check pins and colliders for a cloth caught between them");
+        }
+        text
+    }
+}
+
+impl std::fmt::Display for Remedy {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(&self.words(false))
+    }
 }
 
 /// Per-frame statistics.
@@ -492,30 +573,41 @@ impl World {
                 None
             };
             if let Some(cause) = cause {
+                let plain = Remedy {
+                    substeps: substeps * 2,
+                    substeps_at_least: false,
+                    iterations_above: None,
+                    max_iterations_above: None,
+                    methods: Vec::new(),
+                    stable_step: None,
+                    check_constraints: false,
+                };
                 let remedy = match self.settings.method {
                     Method::Explicit => {
                         let stable = crate::solver::explicit::stable_step(&cloth.model);
-                        let needed = (frame_time / stable).ceil() as usize;
-                        format!(
-                            "explicit Euler is stable only below h = {stable:.2e} s here: raise [solver] substeps to at least {needed}, or switch to method = \"implicit\" or \"vbd\""
-                        )
+                        Remedy {
+                            substeps: (frame_time / stable).ceil() as usize,
+                            substeps_at_least: true,
+                            methods: vec![Method::Implicit, Method::Vbd],
+                            stable_step: Some(stable),
+                            ..plain
+                        }
                     }
-                    Method::Implicit => format!(
-                        "raise [solver] substeps to {} (or max_iterations above {}), or check pins and colliders for a cloth caught between them",
-                        substeps * 2,
-                        self.settings.max_iterations
-                    ),
-                    Method::Xpbd | Method::Vbd | Method::Rapier | Method::QuasiNewton => format!(
-                        "raise [solver] substeps to {} or iterations above {}",
-                        substeps * 2,
-                        self.settings.iterations
-                    ),
+                    Method::Implicit => Remedy {
+                        max_iterations_above: Some(self.settings.max_iterations),
+                        check_constraints: true,
+                        ..plain
+                    },
+                    Method::Xpbd | Method::Vbd | Method::Rapier | Method::QuasiNewton => Remedy {
+                        iterations_above: Some(self.settings.iterations),
+                        ..plain
+                    },
                 };
                 return Err(Unstable {
                     frame: self.frame,
                     cloth: cloth.name.clone(),
                     cause,
-                    remedy,
+                    remedy: Box::new(remedy),
                 });
             }
         }

@@ -28,6 +28,9 @@ fn quasi_newton_falls_exactly_and_meets_the_static_references() {
 fn quasi_newton_fails_the_cantilever_at_one_substep() {
     match references::cantilever(&settings(1, 10), 20) {
         Ok(tip) => assert!(tip.relative_error > 0.1, "{tip:?}"),
-        Err(unstable) => assert!(unstable.remedy.contains("substeps"), "{unstable:?}"),
+        Err(unstable) => assert!(
+            unstable.remedy.to_string().contains("substeps"),
+            "{unstable:?}"
+        ),
     }
 }

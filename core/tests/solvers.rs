@@ -126,7 +126,20 @@ fn explicit_euler_fails_where_theory_says() {
     let e = (0..10)
         .find_map(|_| w.step_frame(0.04).err())
         .expect("unstable");
-    assert!(e.remedy.contains("substeps to at least"), "{}", e.remedy);
+    assert!(
+        e.remedy.to_string().contains("substeps to at least"),
+        "{}",
+        e.remedy
+    );
+    // The same remedy as settings: at least the substeps whose step the bound allows, and in
+    // the command line's words.
+    let bound = e.remedy.stable_step.unwrap();
+    assert!(e.remedy.substeps_at_least && 0.04 / e.remedy.substeps as f64 <= bound);
+    let flags = e.remedy.words(true);
+    assert!(
+        flags.contains("--substeps to at least") && flags.contains("--solver \"implicit\""),
+        "{flags}"
+    );
 }
 
 /// XPBD and VBD meet the static references at their recommended settings. VBD: 16 substeps × 20
