@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use weft_core::{FrameStats, Vec3, World};
 use weft_exporters::{
-    in_file_order, obj, BodyShape, BodyTrack, CacheHeader, CacheWriter, Format, Sample,
+    in_file_order, in_file_order_into, obj, BodyShape, BodyTrack, CacheHeader, CacheWriter, Format,
+    Sample,
 };
 
 use crate::checkpoint;
@@ -138,18 +139,20 @@ pub struct BakeReport {
     pub resumed_after: usize,
 }
 
-/// Writes frame `frame` of every cloth to its writers. A writer whose write fails is dropped
-/// (it leaves nothing behind) and the error returned; the others keep what they hold.
+/// Writes frame `frame` of every cloth to its writers, through `in_file` (one buffer reused for
+/// every cloth and frame). A writer whose write fails is dropped (it leaves nothing behind) and
+/// the error returned; the others keep what they hold.
 fn write_frame(
     loaded: &LoadedScene,
     writers: &mut [Vec<Box<dyn CacheWriter>>],
     positions: &[&[Vec3]],
     sample: Sample,
+    in_file: &mut Vec<[f32; 3]>,
 ) -> Result<()> {
     for ((c, cloth_writers), x) in loaded.cloths.iter().zip(writers).zip(positions) {
-        let in_file = in_file_order(x, &c.imported.file_to_sim);
+        in_file_order_into(x, &c.imported.file_to_sim, in_file);
         for k in 0..cloth_writers.len() {
-            if let Err(e) = cloth_writers[k].write_frame(sample, &in_file) {
+            if let Err(e) = cloth_writers[k].write_frame(sample, in_file) {
                 drop(cloth_writers.remove(k));
                 return Err(e.into());
             }
@@ -219,18 +222,19 @@ pub fn bake_with(
         files.extend(opened.iter().flat_map(|w| w.files()));
         writers.push(opened);
     }
+    let dt = 1.0 / loaded.scene.fps;
     let sample = |frame: usize| Sample {
         frame,
-        time: (frame as f64 * (1.0 / loaded.scene.fps)) as f32,
+        time: (frame as f64 * dt) as f32,
     };
+    let mut in_file = Vec::new();
     let rest: Vec<&[Vec3]> = loaded
         .cloths
         .iter()
         .map(|c| &c.model.rest_positions[..])
         .collect();
-    write_frame(loaded, &mut writers, &rest, sample(0))?;
+    write_frame(loaded, &mut writers, &rest, sample(0), &mut in_file)?;
     let frames = loaded.scene.frames;
-    let dt = 1.0 / loaded.scene.fps;
     let mut result = Ok(());
     let (mut peak_strain, mut final_max_speed) = (0.0f64, 0.0);
     let mut first = 1;
@@ -242,7 +246,13 @@ pub fn bake_with(
             let written = replay.next_frame().and_then(|f| {
                 let f = f.expect("the journal holds every frame to the checkpoint");
                 let positions: Vec<&[Vec3]> = f.positions.iter().map(|p| &p[..]).collect();
-                write_frame(loaded, &mut writers, &positions, sample(frame))?;
+                write_frame(
+                    loaded,
+                    &mut writers,
+                    &positions,
+                    sample(frame),
+                    &mut in_file,
+                )?;
                 Ok(f.poses)
             });
             match written {
@@ -283,7 +293,13 @@ pub fn bake_with(
             .iter()
             .map(|c| &c.state.positions[..])
             .collect();
-        if let Err(e) = write_frame(loaded, &mut writers, &positions, sample(frame)) {
+        if let Err(e) = write_frame(
+            loaded,
+            &mut writers,
+            &positions,
+            sample(frame),
+            &mut in_file,
+        ) {
             result = Err(e.context(format!(
                 "writing frame {frame} failed; the other caches are kept with frames 0–{} (the last may hold frame {frame} too)",
                 frame - 1

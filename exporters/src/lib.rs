@@ -49,13 +49,22 @@ impl ExportError {
 /// `file_to_sim[k]` is the simulated particle for the file's vertex `k` (welded seams copy one
 /// particle to every split vertex).
 pub fn in_file_order(positions: &[weft_core::Vec3], file_to_sim: &[u32]) -> Vec<[f32; 3]> {
-    file_to_sim
-        .iter()
-        .map(|&i| {
-            let p = positions[i as usize];
-            [p.x as f32, p.y as f32, p.z as f32]
-        })
-        .collect()
+    let mut out = Vec::with_capacity(file_to_sim.len());
+    in_file_order_into(positions, file_to_sim, &mut out);
+    out
+}
+
+/// [`in_file_order`] into `out` (cleared first), so a bake reuses one buffer for every frame.
+pub fn in_file_order_into(
+    positions: &[weft_core::Vec3],
+    file_to_sim: &[u32],
+    out: &mut Vec<[f32; 3]>,
+) {
+    out.clear();
+    out.extend(file_to_sim.iter().map(|&i| {
+        let p = positions[i as usize];
+        [p.x as f32, p.y as f32, p.z as f32]
+    }));
 }
 
 /// Refuses a frame of the wrong size or with a non-finite position (caches never hold NaN).
