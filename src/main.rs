@@ -1,5 +1,5 @@
 use std::io::{IsTerminal, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -26,7 +26,8 @@ struct Cli {
 enum Command {
     /// Simulate a scene file or a built-in demo and write its caches.
     Bake(BakeArgs),
-    /// Time the reference scene at several resolutions (simulation only).
+    /// Time the reference scene at several resolutions (simulation only), every demo, or every
+    /// cache writer.
     Bench(BenchArgs),
     /// Chart error against wall time for every solver on a reference scene (CSV, JSON, SVG, PNG).
     Chart(ChartArgs),
@@ -38,58 +39,93 @@ enum Command {
     Convert(ConvertArgs),
     /// List the material presets, or show one with its units and sources.
     Presets(PresetsArgs),
-    /// Run a textile test on a preset: `cantilever` (Peirce / ASTM D1388) or `cusick` (the
-    /// drapemeter, BS 5058 / ISO 9073-9).
+    /// Run a textile test on a preset: cantilever, cusick, kawabata-bending or kawabata-shear.
     TestFabric(TestFabricArgs),
 }
 
 #[derive(Args)]
 struct TestFabricArgs {
-    /// The test: cantilever, cusick, kawabata-bending (KES-FB2) or kawabata-shear (KES-FB1).
-    test: String,
-    /// The preset to test.
-    preset: String,
-    /// cantilever: elements along the strip.
-    #[arg(long, default_value_t = 40)]
-    segments: usize,
-    /// cusick: rings of the specimen's mesh (about 1 + π r (r + 1) particles); from about 30
-    /// the coefficient no longer depends on it (cotton: 54.2 % at 30, 53.3 % at 36).
-    #[arg(long, default_value_t = 30)]
-    rings: usize,
-    /// cusick: specimens (each with its own small waviness), averaged.
-    #[arg(long, default_value_t = 3)]
-    specimens: usize,
-    /// cusick: folder for the top view of the shadow (cusick_PRESET.svg and .png).
-    #[arg(short, long)]
-    output: Option<PathBuf>,
-    /// kawabata-*: test the weft (curvature along the weft, or the weft yarns sheared) instead
-    /// of the warp.
-    #[arg(long)]
-    weft: bool,
-    /// kawabata-*: points on the curve.
-    #[arg(long, default_value_t = 5)]
-    points: usize,
+    #[command(subcommand)]
+    test: TestFabric,
     /// One JSON object instead of text.
-    #[arg(long)]
+    #[arg(long, global = true)]
     json: bool,
     /// Folders of user presets (TOML) besides the built-in ones.
-    #[arg(long)]
+    #[arg(long, global = true)]
     presets: Vec<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum TestFabric {
+    /// Peirce's cantilever (ASTM D1388): the overhang at which a strip bends 41.5°, and the
+    /// bending length and flexural rigidity it gives.
+    Cantilever {
+        /// The preset to test.
+        preset: String,
+        /// Elements along the strip.
+        #[arg(long, default_value_t = 40)]
+        segments: usize,
+    },
+    /// The drapemeter (Cusick; BS 5058 / ISO 9073-9): a 30 cm disc on an 18 cm support, its
+    /// drape coefficient and nodes.
+    Cusick {
+        /// The preset to test.
+        preset: String,
+        /// Rings of the specimen's mesh (about 1 + π r (r + 1) particles); from about 30 the
+        /// coefficient no longer depends on it (cotton: 54.2 % at 30, 53.3 % at 36).
+        #[arg(long, default_value_t = 30)]
+        rings: usize,
+        /// Specimens (each with its own small waviness), averaged.
+        #[arg(long, default_value_t = 3)]
+        specimens: usize,
+        /// Folder for the top view of the shadow (cusick_PRESET.svg and .png).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Kawabata's pure bending test (KES-FB2): moment against curvature.
+    KawabataBending(KawabataArgs),
+    /// Kawabata's shear test (KES-FB1): force against shear angle.
+    KawabataShear(KawabataArgs),
+    #[command(external_subcommand)]
+    Unknown(Vec<String>),
+}
+
+#[derive(Args)]
+struct KawabataArgs {
+    /// The preset to test.
+    preset: String,
+    /// Test the weft (curvature along the weft, or the weft yarns sheared) instead of the warp.
+    #[arg(long)]
+    weft: bool,
+    /// Points on the curve.
+    #[arg(long, default_value_t = 5)]
+    points: usize,
 }
 
 #[derive(Args)]
 struct PresetsArgs {
-    /// `list`, or `show NAME`.
-    #[arg(default_value = "list")]
-    action: String,
-    /// The preset to show.
-    name: Option<String>,
+    /// What to do (`list` unless given).
+    #[command(subcommand)]
+    action: Option<PresetsAction>,
     /// Folders of user presets (TOML) besides the built-in ones.
-    #[arg(long)]
+    #[arg(long, global = true)]
     presets: Vec<PathBuf>,
     /// One JSON object (the protocol version and every preset with its material), for tools.
-    #[arg(long)]
+    #[arg(long, global = true)]
     json: bool,
+}
+
+#[derive(Subcommand)]
+enum PresetsAction {
+    /// Every preset, with its description.
+    List,
+    /// One preset: its material with units and sources.
+    Show {
+        /// The preset to show.
+        name: String,
+    },
+    #[command(external_subcommand)]
+    Unknown(Vec<String>),
 }
 
 #[derive(Args)]
@@ -269,32 +305,66 @@ enum Progress {
 }
 
 #[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
 struct BenchArgs {
-    /// What to time: `tablecloth` (the simulation), `scenes` (every demo: time and contacts
-    /// per frame) or `export` (every cache writer, on the tablecloth grid with synthetic frames).
-    #[arg(default_value = "tablecloth")]
-    scene: String,
-    /// Frames written per format (`export` only).
-    #[arg(long, default_value_t = 100)]
-    frames: usize,
-    /// Folder for the files `export` writes (default: a temporary folder, removed after).
-    #[arg(long)]
-    keep: Option<PathBuf>,
-    /// tablecloth: turn self-collision on (to time what it costs).
+    /// What to time (`tablecloth` unless given).
+    #[command(subcommand)]
+    what: Option<Bench>,
+    #[command(flatten)]
+    tablecloth: TableclothBench,
+}
+
+#[derive(Subcommand)]
+enum Bench {
+    /// The reference scene, simulation only: wall and CPU time, drape, penetration, strain.
+    Tablecloth(TableclothBench),
+    /// Every demo: time, contacts, rigid-body steps and self-collision pairs per frame.
+    Scenes {
+        /// Subdivisions a side of each demo's cloth.
+        #[arg(long, default_value_t = 20)]
+        subdivisions: usize,
+        /// One JSON object per line instead of a table.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        solver: SolverArgs,
+    },
+    /// Every cache writer, on the tablecloth grid with synthetic frames.
+    Export {
+        /// Comma-separated subdivisions.
+        #[arg(long, value_delimiter = ',', default_value = "20,40,80")]
+        subdivisions: Vec<usize>,
+        /// Frames written per format.
+        #[arg(long, default_value_t = 100)]
+        frames: usize,
+        /// Folder for the files written (default: a temporary folder, removed after).
+        #[arg(long)]
+        keep: Option<PathBuf>,
+        /// One JSON object per line instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    #[command(external_subcommand)]
+    Unknown(Vec<String>),
+}
+
+#[derive(Args)]
+struct TableclothBench {
+    /// Turn self-collision on (to time what it costs).
     #[arg(long)]
     self_collision: bool,
-    /// tablecloth: make the tabletop a (fixed) rapier rigid body, so the coupling runs.
+    /// Make the tabletop a (fixed) rapier rigid body, so the coupling runs.
     #[arg(long)]
     rigid_table: bool,
     /// Comma-separated subdivisions.
     #[arg(long, value_delimiter = ',', default_value = "20,40,80")]
     subdivisions: Vec<usize>,
-    /// tablecloth: simulate on the mesh split until its edges are no longer than this, m (the
-    /// scene's `edge_length`; the drape is measured on the finer mesh).
+    /// Simulate on the mesh split until its edges are no longer than this, m (the scene's
+    /// `edge_length`; the drape is measured on the finer mesh).
     #[arg(long)]
     edge_length: Option<f64>,
-    /// tablecloth: run specimens 1..=K (each with its own sub-millimetre waviness) instead of
-    /// the flat cloth, one row each.
+    /// Run specimens 1..=K (each with its own sub-millimetre waviness) instead of the flat
+    /// cloth, one row each.
     #[arg(long, default_value_t = 0)]
     specimens: u64,
     /// One JSON object per line instead of a table.
@@ -521,21 +591,23 @@ fn write_scene(
     Ok(())
 }
 
-fn bench_export(a: &BenchArgs) -> Result<()> {
+fn bench_export(
+    subdivisions: &[usize],
+    frames: usize,
+    keep: Option<&Path>,
+    json: bool,
+) -> Result<()> {
     let temporary = tempfile::tempdir().context("cannot make a temporary folder")?;
-    let dir = a
-        .keep
-        .clone()
-        .unwrap_or_else(|| temporary.path().to_path_buf());
-    if !a.json {
+    let dir = keep.unwrap_or(temporary.path()).to_path_buf();
+    if !json {
         println!(
             "{:>4} {:>7} {:>6} {:>6} {:>12} {:>12} {:>8} {:>8}",
             "N", "verts", "frames", "format", "bytes", "bytes/frame", "s", "MB/s"
         );
     }
-    for &n in &a.subdivisions {
-        for r in bench::export(n, a.frames, &dir.join(format!("n{n}")))? {
-            if a.json {
+    for &n in subdivisions {
+        for r in bench::export(n, frames, &dir.join(format!("n{n}")))? {
+            if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
                 println!(
@@ -551,51 +623,64 @@ fn bench_export(a: &BenchArgs) -> Result<()> {
                 );
             }
         }
-        if a.keep.is_none() {
+        if keep.is_none() {
             std::fs::remove_dir_all(dir.join(format!("n{n}"))).ok();
         }
     }
     Ok(())
 }
 
-fn bench_command(a: BenchArgs) -> Result<()> {
-    if a.scene == "export" {
-        return bench_export(&a);
-    }
-    if a.scene == "scenes" {
-        if !a.json {
-            println!(
-                "{:>12} {:>4} {:>7} {:>9} {:>10} {:>10} {:>10}",
-                "scene", "N", "verts", "ms/frame", "contacts", "rigid", "self"
-            );
-        }
-        for name in weft::demo::NAMES {
-            let r = bench::scene(name, a.subdivisions[0], |s| {
-                let _ = a.solver.apply(s);
-            })?;
-            if a.json {
-                println!("{}", serde_json::to_string(&r)?);
-            } else {
-                println!(
-                    "{:>12} {:>4} {:>7} {:>9.2} {:>10.1} {:>10} {:>10.1}",
-                    r.scene,
-                    r.subdivisions,
-                    r.vertices,
-                    r.ms_per_frame,
-                    r.contacts_per_frame,
-                    r.rigid_body_steps,
-                    r.self_collision_pairs_per_frame
-                );
-            }
-        }
-        return Ok(());
-    }
-    if a.scene != "tablecloth" {
-        bail!(
-            "unknown benchmark `{}` (known: tablecloth, scenes, export)",
-            a.scene
+fn bench_scenes(subdivisions: usize, json: bool, solver: &SolverArgs) -> Result<()> {
+    if !json {
+        println!(
+            "{:>12} {:>4} {:>7} {:>9} {:>10} {:>10} {:>10}",
+            "scene", "N", "verts", "ms/frame", "contacts", "rigid", "self"
         );
     }
+    for name in weft::demo::NAMES {
+        let mut err = None;
+        let r = bench::scene(name, subdivisions, |s| err = solver.apply(s).err())?;
+        if let Some(e) = err {
+            return Err(e);
+        }
+        if json {
+            println!("{}", serde_json::to_string(&r)?);
+        } else {
+            println!(
+                "{:>12} {:>4} {:>7} {:>9.2} {:>10.1} {:>10} {:>10.1}",
+                r.scene,
+                r.subdivisions,
+                r.vertices,
+                r.ms_per_frame,
+                r.contacts_per_frame,
+                r.rigid_body_steps,
+                r.self_collision_pairs_per_frame
+            );
+        }
+    }
+    Ok(())
+}
+
+fn bench_command(a: BenchArgs) -> Result<()> {
+    let a = match a.what {
+        None => a.tablecloth,
+        Some(Bench::Tablecloth(t)) => t,
+        Some(Bench::Export {
+            subdivisions,
+            frames,
+            keep,
+            json,
+        }) => return bench_export(&subdivisions, frames, keep.as_deref(), json),
+        Some(Bench::Scenes {
+            subdivisions,
+            json,
+            solver,
+        }) => return bench_scenes(subdivisions, json, &solver),
+        Some(Bench::Unknown(args)) => bail!(
+            "unknown benchmark `{}` (known: tablecloth, scenes, export)",
+            args[0]
+        ),
+    };
     let mut failed = false;
     if !a.json {
         println!(
@@ -780,8 +865,8 @@ fn preset_library(folders: &[PathBuf]) -> Result<weft_presets::Library> {
 
 fn presets_command(a: PresetsArgs) -> Result<()> {
     let library = preset_library(&a.presets)?;
-    match (a.action.as_str(), &a.name) {
-        ("list", None) if a.json => {
+    match a.action.unwrap_or(PresetsAction::List) {
+        PresetsAction::List if a.json => {
             let presets: Vec<serde_json::Value> = library
                 .all()
                 .iter()
@@ -801,24 +886,34 @@ fn presets_command(a: PresetsArgs) -> Result<()> {
             });
             println!("{doc}");
         }
-        ("list", None) => {
+        PresetsAction::List => {
             for p in library.all() {
                 println!("{:<14} {}", p.name, p.description);
             }
         }
-        ("show", Some(name)) => println!("{}", library.get(name)?.describe()),
-        ("show", None) => bail!("`weft presets show` needs a preset name"),
-        (other, _) => bail!("unknown presets action `{other}` (known: list, show NAME)"),
+        PresetsAction::Show { name } => println!("{}", library.get(&name)?.describe()),
+        PresetsAction::Unknown(args) => bail!(
+            "unknown presets action `{}` (known: list, show NAME)",
+            args[0]
+        ),
     }
     Ok(())
 }
 
 fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
     let library = preset_library(&a.presets)?;
-    let preset = library.get(&a.preset)?;
-    match a.test.as_str() {
-        "cantilever" => {
-            let r = weft::textile::cantilever(&preset, &Default::default(), a.segments.max(2))?;
+    let preset = match &a.test {
+        TestFabric::Cantilever { preset, .. } | TestFabric::Cusick { preset, .. } => preset,
+        TestFabric::KawabataBending(k) | TestFabric::KawabataShear(k) => &k.preset,
+        TestFabric::Unknown(args) => bail!(
+            "unknown textile test `{}` (known: cantilever, cusick, kawabata-bending, kawabata-shear)",
+            args[0]
+        ),
+    };
+    let preset = library.get(preset)?;
+    match a.test {
+        TestFabric::Cantilever { segments, .. } => {
+            let r = weft::textile::cantilever(&preset, &Default::default(), segments.max(2))?;
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
@@ -835,10 +930,15 @@ fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
                 );
             }
         }
-        "cusick" => {
+        TestFabric::Cusick {
+            rings,
+            specimens,
+            output,
+            ..
+        } => {
             let (r, x, triangles) =
-                weft::textile::cusick(&preset, &Default::default(), a.rings, a.specimens)?;
-            if let Some(dir) = &a.output {
+                weft::textile::cusick(&preset, &Default::default(), rings, specimens)?;
+            if let Some(dir) = &output {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("cannot create {}", dir.display()))?;
                 let picture = weft::textile::CusickPicture {
@@ -876,12 +976,12 @@ fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
                 );
             }
         }
-        "kawabata-bending" | "kawabata-shear" => {
+        TestFabric::KawabataBending(ref k) | TestFabric::KawabataShear(ref k) => {
             let s = Default::default();
-            let r = if a.test == "kawabata-bending" {
-                weft::textile::kawabata_bending(&preset, &s, 16, a.points, a.weft)?
+            let r = if matches!(a.test, TestFabric::KawabataBending(_)) {
+                weft::textile::kawabata_bending(&preset, &s, 16, k.points, k.weft)?
             } else {
-                weft::textile::kawabata_shear(&preset, &s, 16, a.points, a.weft)?
+                weft::textile::kawabata_shear(&preset, &s, 16, k.points, k.weft)?
             };
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
@@ -891,11 +991,23 @@ fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
                 } else {
                     ("shear angle °", "force N/m")
                 };
-                println!("{} {} along the {} ({x}: simulated, preset's law):", r.preset, r.test, r.direction);
+                println!(
+                    "{} {} along the {} ({x}: simulated, preset's law):",
+                    r.preset, r.test, r.direction
+                );
                 for p in &r.points {
-                    println!("  {:8.2}  {:.4e}  {:.4e}  ({:+.1} %)", p.x, p.measured, p.expected, (p.measured / p.expected - 1.0) * 100.0);
+                    println!(
+                        "  {:8.2}  {:.4e}  {:.4e}  ({:+.1} %)",
+                        p.x,
+                        p.measured,
+                        p.expected,
+                        (p.measured / p.expected - 1.0) * 100.0
+                    );
                 }
-                println!("  largest difference: {:.1} % of the largest {y}", r.relative_error * 100.0);
+                println!(
+                    "  largest difference: {:.1} % of the largest {y}",
+                    r.relative_error * 100.0
+                );
                 if r.test == "shear"
                     && preset.material.membrane == weft_core::material::Membrane::EdgeSprings
                 {
@@ -903,7 +1015,7 @@ fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
                 }
             }
         }
-        other => bail!("unknown textile test `{other}` (known: cantilever, cusick, kawabata-bending, kawabata-shear)"),
+        TestFabric::Unknown(_) => unreachable!("refused above"),
     }
     Ok(())
 }

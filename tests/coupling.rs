@@ -1,6 +1,7 @@
 //! Contact with moving colliders and rigid bodies: momentum exchanged both ways, no tunnelling,
 //! friction on a slope, and scenes without bodies or moving colliders not running that code.
 
+use weft::scene::ShapeSpec;
 use weft::{bake, demo};
 use weft_core::{forces, Vec3};
 
@@ -306,16 +307,16 @@ fn a_mesh_collider_holds_cloth_like_its_primitive() {
         s.frames = 10;
         let c = &mut s.colliders[0];
         if mesh {
-            c.shape = "mesh".into();
-            c.mesh = Some(scene.parent().unwrap().join("table.gltf"));
-            c.nodes = vec!["Table".into()];
-            c.half_extents = None;
+            c.shape = ShapeSpec::Mesh {
+                mesh: scene.parent().unwrap().join("table.gltf"),
+                nodes: vec!["Table".into()],
+            };
             c.translation = [0.0; 3];
         } else {
-            c.shape = "box".into();
-            c.half_extents = Some([0.3, 0.025, 0.3]);
+            c.shape = ShapeSpec::Box {
+                half_extents: [0.3, 0.025, 0.3],
+            };
             c.translation = [0.0, 0.75, 0.0];
-            c.mesh = None;
         }
         let cloth = weft_importers::load_nodes(
             &scene.parent().unwrap().join("table.gltf"),

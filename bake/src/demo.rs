@@ -7,6 +7,7 @@ use weft_importers::ImportedMesh;
 
 use crate::scene::{
     BodySpec, ClothSpec, ColliderSpec, KeySpec, LoadedScene, MaterialOverrides, Output, Pin, Scene,
+    ShapeSpec,
 };
 
 pub const NAMES: &[&str] = &["tablecloth", "hammock", "drop-on-box", "paddle", "flag"];
@@ -49,31 +50,22 @@ fn cloth(name: &str, preset: &str, pin: Vec<Pin>) -> ClothSpec {
     }
 }
 
-fn collider(name: &str, shape: &str) -> ColliderSpec {
+fn collider(name: &str, shape: ShapeSpec) -> ColliderSpec {
     ColliderSpec {
         name: name.into(),
-        shape: shape.into(),
-        radius: None,
-        half_height: None,
-        half_extents: None,
-        normal: None,
+        shape,
         translation: [0.0; 3],
         rotation: [0.0; 3],
         friction: None,
         thickness: 0.0,
         keys: Vec::new(),
-        mesh: None,
-        nodes: Vec::new(),
     }
 }
 
-fn body(name: &str, shape: &str, translation: [f64; 3], density: f64) -> BodySpec {
+fn body(name: &str, shape: ShapeSpec, translation: [f64; 3], density: f64) -> BodySpec {
     BodySpec {
         name: name.into(),
-        shape: shape.into(),
-        radius: None,
-        half_height: None,
-        half_extents: None,
+        shape,
         translation,
         rotation: [0.0; 3],
         velocity: [0.0; 3],
@@ -117,8 +109,12 @@ pub fn hammock(n: usize) -> Result<(Scene, ImportedMesh)> {
             vec![Pin::Group("corners".into())],
         )],
     );
-    let mut ball = body("ball", "sphere", [0.0, 1.6, 0.0], 300.0);
-    ball.radius = Some(0.15);
+    let ball = body(
+        "ball",
+        ShapeSpec::Sphere { radius: 0.15 },
+        [0.0, 1.6, 0.0],
+        300.0,
+    );
     s.bodies.push(ball);
     Ok((s, imported(mesh, "hammock")))
 }
@@ -128,13 +124,21 @@ pub fn hammock(n: usize) -> Result<(Scene, ImportedMesh)> {
 pub fn drop_on_box(n: usize) -> Result<(Scene, ImportedMesh)> {
     let mesh = grid(1.2, n, 0.8);
     let mut s = scene(75, vec![cloth("cloth", "cotton", vec![])]);
-    let mut floor = collider("floor", "plane");
-    floor.normal = Some([0.0, 1.0, 0.0]);
+    let mut floor = collider(
+        "floor",
+        ShapeSpec::Plane {
+            normal: Some([0.0, 1.0, 0.0]),
+        },
+    );
     floor.friction = Some(0.6);
     s.colliders.push(floor);
-    let mut b = body("box", "box", [0.0, 0.25, 0.0], 200.0);
-    b.half_extents = Some([0.25, 0.25, 0.25]);
-    s.bodies.push(b);
+    let half_extents = [0.25, 0.25, 0.25];
+    s.bodies.push(body(
+        "box",
+        ShapeSpec::Box { half_extents },
+        [0.0, 0.25, 0.0],
+        200.0,
+    ));
     Ok((s, imported(mesh, "cloth")))
 }
 
@@ -147,8 +151,12 @@ pub fn paddle(n: usize) -> Result<(Scene, ImportedMesh)> {
         25,
         vec![cloth("sheet", "cotton", vec![Pin::Group("edge_u0".into())])],
     );
-    let mut p = collider("paddle", "box");
-    p.half_extents = Some([0.15, 0.15, 0.01]);
+    let mut p = collider(
+        "paddle",
+        ShapeSpec::Box {
+            half_extents: [0.15, 0.15, 0.01],
+        },
+    );
     p.friction = Some(0.3);
     for (time, z) in [(0.0, -0.4), (0.2, -0.4), (0.26, 0.3)] {
         p.keys.push(KeySpec {
@@ -172,9 +180,11 @@ pub fn flag(n: usize) -> Result<(Scene, ImportedMesh)> {
         100,
         vec![cloth("flag", "silk", vec![Pin::Group("edge_u0".into())])],
     );
-    let mut pole = collider("pole", "capsule");
-    pole.radius = Some(0.025);
-    pole.half_height = Some(1.0);
+    let shape = ShapeSpec::Capsule {
+        radius: 0.025,
+        half_height: 1.0,
+    };
+    let mut pole = collider("pole", shape);
     pole.translation = [0.0, 1.0, 0.0];
     s.colliders.push(pole);
     s.wind_keys = vec![
@@ -211,9 +221,11 @@ pub fn tablecloth(n: usize) -> Result<(Scene, ImportedMesh)> {
         weft_core::Method::default(),
     )?;
     let mut s = scene(100, vec![cloth("tablecloth", "cotton", vec![])]);
-    let mut top = collider("tabletop", "cylinder");
-    top.radius = Some(0.9);
-    top.half_height = Some(0.05);
+    let shape = ShapeSpec::Cylinder {
+        radius: 0.9,
+        half_height: 0.05,
+    };
+    let mut top = collider("tabletop", shape);
     top.translation = [0.0, 0.85, 0.0];
     top.friction = Some(0.8);
     s.colliders.push(top);

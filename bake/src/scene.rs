@@ -196,19 +196,11 @@ impl MaterialOverrides {
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct ColliderSpec {
     pub name: String,
-    /// "plane", "box", "sphere", "cylinder" or "capsule" (cylinders and capsules stand along +Y).
-    pub shape: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub radius: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub half_height: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub half_extents: Option<[f64; 3]>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub normal: Option<[f64; 3]>,
+    /// `shape = "…"` and its own keys (`ShapeSpec`).
+    #[serde(flatten)]
+    pub shape: ShapeSpec,
     #[serde(default)]
     pub translation: [f64; 3],
     /// Axis × angle, radians.
@@ -222,13 +214,118 @@ pub struct ColliderSpec {
     /// `translation` and `rotation` are then the first key's.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub keys: Vec<KeySpec>,
-    /// For `shape = "mesh"`: the mesh file (OBJ, glTF, GLB), relative to the scene file, placed
-    /// by `translation` and `rotation`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub mesh: Option<PathBuf>,
-    /// For a glTF mesh: the mesh nodes that make the collider (all if empty).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub nodes: Vec<String>,
+}
+
+/// The shape of a collider or a body, tagged in the scene file by `shape = "…"` with the keys
+/// of that shape beside it (lengths in m). Cylinders and capsules stand along +Y before
+/// `rotation`. A key another shape uses is refused by name (serde's `deny_unknown_fields` on
+/// each variant: the keys the spec itself does not know reach the shape, and only the shape's
+/// own may be there).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ShapeSpec {
+    /// A half-space through `translation` (colliders only); `normal` +Y unless given.
+    Plane {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        normal: Option<[f64; 3]>,
+    },
+    Box {
+        half_extents: [f64; 3],
+    },
+    Sphere {
+        radius: f64,
+    },
+    Cylinder {
+        radius: f64,
+        half_height: f64,
+    },
+    Capsule {
+        radius: f64,
+        half_height: f64,
+    },
+    /// A triangle mesh from a file (OBJ, glTF, GLB; colliders only), relative to the scene
+    /// file, placed by `translation` and `rotation`; of a glTF, the mesh nodes named in
+    /// `nodes` (all if empty).
+    Mesh {
+        mesh: PathBuf,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        nodes: Vec<String>,
+    },
+}
+
+impl ShapeSpec {
+    /// Its name in the scene file.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ShapeSpec::Plane { .. } => "plane",
+            ShapeSpec::Box { .. } => "box",
+            ShapeSpec::Sphere { .. } => "sphere",
+            ShapeSpec::Cylinder { .. } => "cylinder",
+            ShapeSpec::Capsule { .. } => "capsule",
+            ShapeSpec::Mesh { .. } => "mesh",
+        }
+    }
+
+    /// What is out of range, named by its key: every length positive and finite, a plane's
+    /// normal not zero.
+    pub fn invalid(&self) -> Option<String> {
+        let lengths: Vec<(&str, f64)> = match self {
+            ShapeSpec::Plane { normal } => {
+                let n = normal.unwrap_or([0.0, 1.0, 0.0]);
+                let norm = Vec3::from(n).norm();
+                return (!(norm.is_finite() && norm > 1e-12)).then(|| {
+                    format!("the plane's `normal` must be a nonzero direction, got {n:?}")
+                });
+            }
+            ShapeSpec::Box { half_extents } => {
+                half_extents.iter().map(|&x| ("half_extents", x)).collect()
+            }
+            ShapeSpec::Sphere { radius } => vec![("radius", *radius)],
+            ShapeSpec::Cylinder {
+                radius,
+                half_height,
+            }
+            | ShapeSpec::Capsule {
+                radius,
+                half_height,
+            } => {
+                vec![("radius", *radius), ("half_height", *half_height)]
+            }
+            ShapeSpec::Mesh { .. } => Vec::new(),
+        };
+        lengths
+            .into_iter()
+            .find(|(_, x)| !(x.is_finite() && *x > 0.0))
+            .map(|(key, x)| format!("`{key}` must be a positive length in metres, got {x}"))
+    }
+
+    /// The primitive (a mesh is read by the collider that has it).
+    fn primitive(&self) -> Option<ColliderShape> {
+        Some(match *self {
+            ShapeSpec::Plane { normal } => ColliderShape::Plane {
+                normal: Vec3::from(normal.unwrap_or([0.0, 1.0, 0.0])).normalize(),
+            },
+            ShapeSpec::Box { half_extents } => ColliderShape::Box {
+                half_extents: Vec3::from(half_extents),
+            },
+            ShapeSpec::Sphere { radius } => ColliderShape::Sphere { radius },
+            ShapeSpec::Cylinder {
+                radius,
+                half_height,
+            } => ColliderShape::Cylinder {
+                radius,
+                half_height,
+            },
+            ShapeSpec::Capsule {
+                radius,
+                half_height,
+            } => ColliderShape::Capsule {
+                radius,
+                half_height,
+            },
+            ShapeSpec::Mesh { .. } => return None,
+        })
+    }
 }
 
 /// Cloth vertices carried by a rigid body (they follow it, and it feels them pull).
@@ -264,17 +361,11 @@ pub struct KeySpec {
 
 /// A rigid body: a shape (as for colliders), its pose and velocity, density and friction.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct BodySpec {
     pub name: String,
-    /// "box", "sphere", "cylinder" or "capsule".
-    pub shape: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub radius: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub half_height: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub half_extents: Option<[f64; 3]>,
+    /// `shape = "…"` and its keys, as for colliders (not a plane or a mesh).
+    #[serde(flatten)]
+    pub shape: ShapeSpec,
     #[serde(default)]
     pub translation: [f64; 3],
     #[serde(default)]
@@ -299,27 +390,19 @@ pub struct BodySpec {
 
 impl BodySpec {
     pub fn build(&self) -> Result<weft_core::BodyDesc> {
-        let spec = ColliderSpec {
-            name: self.name.clone(),
-            shape: self.shape.clone(),
-            radius: self.radius,
-            half_height: self.half_height,
-            half_extents: self.half_extents,
-            normal: None,
-            translation: self.translation,
-            rotation: self.rotation,
-            friction: Some(self.friction),
-            thickness: 0.0,
-            keys: Vec::new(),
-            mesh: None,
-            nodes: Vec::new(),
-        };
-        if self.shape == "plane" || self.shape == "mesh" {
+        let (ShapeSpec::Box { .. }
+        | ShapeSpec::Sphere { .. }
+        | ShapeSpec::Cylinder { .. }
+        | ShapeSpec::Capsule { .. }) = self.shape
+        else {
             bail!(
                 "body `{}`: a {} cannot be a rigid body (use a [[collider]])",
                 self.name,
-                self.shape
+                self.shape.name()
             );
+        };
+        if let Some(e) = self.shape.invalid() {
+            bail!("body `{}`: {e}", self.name);
         }
         if !(self.density.is_finite() && self.density > 0.0) {
             bail!(
@@ -328,10 +411,13 @@ impl BodySpec {
                 self.density
             );
         }
-        let c = spec.build()?;
+        let shape = self
+            .shape
+            .primitive()
+            .expect("a body's shape is a primitive");
         Ok(weft_core::BodyDesc {
             name: self.name.clone(),
-            shape: c.shape,
+            shape,
             translation: Vec3::from(self.translation),
             rotation: Vec3::from(self.rotation),
             linear_velocity: Vec3::from(self.velocity),
@@ -354,48 +440,33 @@ impl ColliderSpec {
     pub fn build_noting(&self, warnings: &mut Vec<String>) -> Result<Collider> {
         let name = &self.name;
         let v = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
-        let length = |key: &str, x: Option<f64>| -> Result<f64> {
-            match x {
-                None => bail!("collider `{name}`: a {} needs `{key}` (m)", self.shape),
-                Some(x) if !(x.is_finite() && x > 0.0) => {
-                    bail!("collider `{name}`: `{key}` must be a positive length in metres, got {x}")
-                }
-                Some(x) => Ok(x),
-            }
-        };
-        let shape = match self.shape.as_str() {
-            "plane" => {
-                let n = v(self.normal.unwrap_or([0.0, 1.0, 0.0]));
-                if n.norm() < 1e-12 {
-                    bail!("collider `{name}`: the plane's normal is zero");
-                }
-                ColliderShape::Plane { normal: n.normalize() }
-            }
-            "box" => {
-                let h = self.half_extents.ok_or_else(|| anyhow::anyhow!("collider `{name}`: a box needs `half_extents` (m)"))?;
-                for x in h {
-                    length("half_extents", Some(x))?;
-                }
-                ColliderShape::Box { half_extents: v(h) }
-            }
-            "sphere" => ColliderShape::Sphere { radius: length("radius", self.radius)? },
-            "cylinder" => ColliderShape::Cylinder { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
-            "capsule" => ColliderShape::Capsule { radius: length("radius", self.radius)?, half_height: length("half_height", self.half_height)? },
-            "mesh" => {
-                let path = self.mesh.as_ref().ok_or_else(|| anyhow::anyhow!("collider `{name}`: a mesh collider needs `mesh = \"FILE\"` (OBJ, glTF or GLB)"))?;
+        if let Some(e) = self.shape.invalid() {
+            bail!("collider `{name}`: {e}");
+        }
+        let shape = match &self.shape {
+            ShapeSpec::Mesh { mesh: path, nodes } => {
                 // Any triangles will do for a collider (open, non-manifold, in pieces).
-                let m = weft_importers::load_nodes_as(path, &self.nodes, weft_importers::Role::Collider)
+                let m = weft_importers::load_nodes_as(path, nodes, weft_importers::Role::Collider)
                     .with_context(|| format!("collider `{name}`"))?;
                 if m.dropped_triangles > 0 {
-                    warnings.push(format!("collider `{name}`: {} dropped {} degenerate triangle(s) (no area)", path.display(), m.dropped_triangles));
+                    warnings.push(format!(
+                        "collider `{name}`: {} dropped {} degenerate triangle(s) (no area)",
+                        path.display(),
+                        m.dropped_triangles
+                    ));
                 }
                 let t = m.mesh.topology();
                 if t.non_manifold_edges > 0 || t.boundary_edges > 0 {
                     warnings.push(format!("collider `{name}`: {} is not a closed surface ({} open and {} non-manifold edges, {} piece(s)): it collides as a two-sided surface, with no inside to push a deep particle out of", path.display(), t.boundary_edges, t.non_manifold_edges, t.pieces));
                 }
-                ColliderShape::Mesh { vertices: m.mesh.positions, triangles: m.mesh.triangles }
+                ColliderShape::Mesh {
+                    vertices: m.mesh.positions,
+                    triangles: m.mesh.triangles,
+                }
             }
-            other => bail!("collider `{name}`: unknown shape `{other}` (known: plane, box, sphere, cylinder, capsule, mesh)"),
+            primitive => primitive
+                .primitive()
+                .expect("every shape but a mesh is a primitive"),
         };
         let (translation, rotation) = match self.keys.first() {
             Some(k) => (v(k.translation), v(k.rotation)),
@@ -541,6 +612,23 @@ impl Scene {
                 self.output.scale
             ));
         }
+        for c in &self.colliders {
+            if let Some(e) = c.shape.invalid() {
+                return Err(format!("collider `{}`: {e}", c.name));
+            }
+        }
+        for b in &self.bodies {
+            if let ShapeSpec::Plane { .. } | ShapeSpec::Mesh { .. } = b.shape {
+                return Err(format!(
+                    "body `{}`: a {} cannot be a rigid body (use a [[collider]])",
+                    b.name,
+                    b.shape.name()
+                ));
+            }
+            if let Some(e) = b.shape.invalid() {
+                return Err(format!("body `{}`: {e}", b.name));
+            }
+        }
         for c in &self.cloths {
             // Which preset is not known before the presets are loaded: any full material
             // shows an unknown key or a value of the wrong kind.
@@ -581,8 +669,8 @@ impl Scene {
             *dir = base.join(&*dir);
         }
         for c in &mut scene.colliders {
-            if let Some(m) = &mut c.mesh {
-                *m = base.join(&*m);
+            if let ShapeSpec::Mesh { mesh, .. } = &mut c.shape {
+                *mesh = base.join(&*mesh);
             }
         }
         scene.presets.extend_from_slice(extra_presets);
@@ -796,5 +884,77 @@ mod tests {
             .to_string();
         assert!(e.contains("bending") || e.contains("f64"), "{e}");
         assert_eq!(MaterialOverrides::default().apply(&cotton).unwrap(), cotton);
+    }
+
+    #[test]
+    fn shapes_are_one_tagged_enum_and_keys_of_another_shape_are_refused() {
+        let scene = parse(
+            "[[collider]]\nname = \"top\"\nshape = \"cylinder\"\nradius = 0.9\nhalf_height = 0.05\ntranslation = [0, 0.85, 0]\n\
+             [[collider]]\nname = \"floor\"\nshape = \"plane\"\n\
+             [[body]]\nname = \"ball\"\nshape = \"sphere\"\nradius = 1\n",
+        )
+        .unwrap();
+        assert_eq!(
+            scene.colliders[0].shape,
+            ShapeSpec::Cylinder {
+                radius: 0.9,
+                half_height: 0.05
+            }
+        );
+        assert_eq!(scene.colliders[0].translation, [0.0, 0.85, 0.0]);
+        assert_eq!(scene.colliders[1].shape, ShapeSpec::Plane { normal: None });
+        assert_eq!(scene.bodies[0].shape, ShapeSpec::Sphere { radius: 1.0 });
+        // Written and read again, the same shapes (the flags' `--write-scene`).
+        let again: Scene = toml::from_str(&toml::to_string(&scene).unwrap()).unwrap();
+        assert_eq!(again.colliders[0].shape, scene.colliders[0].shape);
+        assert_eq!(again.bodies[0].shape, scene.bodies[0].shape);
+        for (extra, words) in [
+            // A key of another shape, a typo, a missing length, an unknown shape.
+            (
+                "shape = \"sphere\"\nradius = 1\nhalf_extents = [1, 1, 1]",
+                &["half_extents"][..],
+            ),
+            ("shape = \"sphere\"\nradus = 1", &["radus"]),
+            ("shape = \"capsule\"\nradius = 1", &["half_height"]),
+            (
+                "shape = \"cone\"\nradius = 1",
+                &["cone", "cylinder", "capsule", "mesh"],
+            ),
+            ("radius = 1", &["shape"]),
+            (
+                "shape = \"box\"\nhalf_extents = [1, 0, 1]",
+                &["collider `x`", "half_extents", "positive"],
+            ),
+            (
+                "shape = \"plane\"\nnormal = [0, 0, 0]",
+                &["collider `x`", "normal"],
+            ),
+        ] {
+            let e = parse(&format!("[[collider]]\nname = \"x\"\n{extra}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("scene.toml"), "{extra}: {e}");
+            for w in words {
+                assert!(e.contains(w), "{extra}: `{w}` not in: {e}");
+            }
+        }
+        for (shape, words) in [
+            (
+                "shape = \"plane\"",
+                &["body `b`", "plane", "[[collider]]"][..],
+            ),
+            ("shape = \"mesh\"\nmesh = \"m.obj\"", &["body `b`", "mesh"]),
+            (
+                "shape = \"sphere\"\nradius = 1\nthickness = 0.1",
+                &["thickness"],
+            ),
+        ] {
+            let e = parse(&format!("[[body]]\nname = \"b\"\n{shape}\n"))
+                .unwrap_err()
+                .to_string();
+            for w in words {
+                assert!(e.contains(w), "{shape}: `{w}` not in: {e}");
+            }
+        }
     }
 }

@@ -220,9 +220,6 @@ pub fn make_table_rigid(scene: &mut weft_bake::scene::Scene) {
     scene.bodies.push(weft_bake::scene::BodySpec {
         name: top.name,
         shape: top.shape,
-        radius: top.radius,
-        half_height: top.half_height,
-        half_extents: top.half_extents,
         translation: top.translation,
         rotation: top.rotation,
         velocity: [0.0; 3],
