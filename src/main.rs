@@ -33,9 +33,9 @@ enum Command {
     Chart(ChartArgs),
     /// Map where each solver is stable, inaccurate or explodes, over stiffness and time step.
     Stability(StabilityArgs),
-    /// Print what a cache (PC2, MDD, Maya cache, USD, glTF) or a mesh (OBJ, glTF) holds.
+    /// Print what a cache (PC2, MDD, Maya cache, USD, glTF, Alembic) or a mesh (OBJ, glTF) holds.
     Inspect(InspectArgs),
-    /// Turn one cache format into another (PC2, MDD, Maya cache, USD, glTF, or a folder of OBJ frames).
+    /// Turn one cache format into another (PC2, MDD, Maya cache, USD, glTF, Alembic, or a folder of OBJ frames).
     Convert(ConvertArgs),
     /// List the material presets, or show one with its units and sources.
     Presets(PresetsArgs),
@@ -140,9 +140,9 @@ struct InspectArgs {
 
 #[derive(Args)]
 struct ConvertArgs {
-    /// The cache to read (.pc2, .mdd, .xml (Maya cache), .usda or .glb).
+    /// The cache to read (.pc2, .mdd, .xml (Maya cache), .usda, .glb or .abc).
     input: PathBuf,
-    /// The cache to write (.pc2, .mdd, .xml (Maya cache), .usda, .glb, or a folder name for an OBJ per frame; its folder is made).
+    /// The cache to write (.pc2, .mdd, .xml (Maya cache), .usda, .glb, .abc, or a folder name for an OBJ per frame; its folder is made).
     output: PathBuf,
     /// The rest mesh the cache plays on: its vertex count is checked, and its faces go into OBJ frames.
     #[arg(long)]
@@ -264,7 +264,7 @@ struct BakeArgs {
     /// Frames to simulate (overrides the scene).
     #[arg(long)]
     frames: Option<usize>,
-    /// Comma-separated cache formats (overrides the scene): pc2, mdd, mcc (Maya cache: NAME.xml + NAME.mcc), usd, gltf, obj, obj-plain, or all.
+    /// Comma-separated cache formats (overrides the scene): pc2, mdd, mcc (Maya cache: NAME.xml + NAME.mcc), usd, gltf, abc (Alembic), obj, obj-plain, or all.
     #[arg(long, value_delimiter = ',')]
     format: Option<Vec<String>>,
     /// Folders of user presets (TOML) besides the built-in ones and the scene's.

@@ -1,9 +1,11 @@
 """Real-reader check (.ci/run): Blender's own importers, through the `bpy`
 module, read a weft bake. The rest OBJ is imported and driven by the PC2 and the MDD cache through
-Blender's Mesh Cache modifier, the GLB is imported with its shape-key animation, and at every
-frame the mesh Blender evaluates must equal the PC2 cache (float32 to 1e-5 of the extent).
+Blender's Mesh Cache modifier, the GLB is imported with its shape-key animation, the USD stage
+and the Alembic archive through the Mesh Sequence Cache modifier, and at every frame the mesh
+Blender evaluates must equal the PC2 cache (float32 to 1e-5 of the extent; Alembic to the bit).
 
     python tests/blender_check.py BAKE NAME      # BAKE/NAME_rest.obj, NAME.pc2, NAME.mdd, NAME.glb
+                                                 # (and NAME.usda, NAME.abc where they exist)
 """
 import struct
 import sys
@@ -39,7 +41,7 @@ def evaluated(obj, convert=lambda p: p):
     return points
 
 
-def compare(label, obj, convert=lambda p: p):
+def compare(label, obj, convert=lambda p: p, exact=False):
     worst = 0.0
     for s in range(samples):
         bpy.context.scene.frame_set(s)
@@ -47,7 +49,7 @@ def compare(label, obj, convert=lambda p: p):
         require(len(got) == vertices, f"{label}: {len(got)} vertices, the cache has {vertices}")
         want = frame(s)
         worst = max(worst, max(abs(g[k] - w[k]) for g, w in zip(got, want) for k in range(3)))
-    require(worst <= 1e-5 * extent, f"{label}: Blender's mesh is {worst} from the cache")
+    require(worst == 0.0 if exact else worst <= 1e-5 * extent, f"{label}: Blender's mesh is {worst} from the cache")
     print(f"  {label}: {samples} frames equal the PC2 cache (worst {worst:.2e})")
 
 
@@ -82,4 +84,14 @@ if os.path.exists(f"{bake}/{name}.usda"):
     bpy.ops.wm.usd_import(filepath=f"{bake}/{name}.usda")
     usd = next(o for o in bpy.context.scene.objects if o not in before and o.type == "MESH")
     compare("USD importer, time-sampled points", usd, lambda p: (p[0], p[2], -p[1]))
+# Alembic: the archive's PolyMesh, its P read by the Mesh Sequence Cache modifier at every frame;
+# Blender turns Alembic's Y-up into Z-up, (x, y, z) → (x, −z, y), which is exact, so the points
+# must equal the PC2's to the bit.
+if os.path.exists(f"{bake}/{name}.abc"):
+    before = set(bpy.context.scene.objects)
+    result = bpy.ops.wm.alembic_import(filepath=f"{bake}/{name}.abc", as_background_job=False)
+    require(result == {"FINISHED"}, f"Blender's Alembic importer: {result}")
+    abc = next(o for o in bpy.context.scene.objects if o not in before and o.type == "MESH")
+    require(any(m.type == "MESH_SEQUENCE_CACHE" for m in abc.modifiers), "a Mesh Sequence Cache modifier")
+    compare("Alembic importer, Mesh Sequence Cache", abc, lambda p: (p[0], p[2], -p[1]), exact=True)
 print(f"Blender {bpy.app.version_string} read {bake}/{name}.*")

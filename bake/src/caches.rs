@@ -1,5 +1,6 @@
 //! Caches as one thing, whatever the file: what `weft inspect` prints and `weft convert` moves
-//! from one format to another (PC2 and MDD both ways, and out to an OBJ sequence).
+//! from one format to another (PC2, MDD, Maya cache, USD, glTF and Alembic both ways, and out to
+//! an OBJ sequence).
 
 use std::path::Path;
 
@@ -22,7 +23,8 @@ fn extension(path: &Path) -> String {
         .to_ascii_lowercase()
 }
 
-/// Reads a PC2 or MDD cache. PC2 stores frame numbers, so `fps` turns them into times.
+/// Reads a cache (PC2, MDD, Maya cache, USD, glTF, Alembic: its first mesh). PC2 and USD store
+/// frame numbers, so `fps` turns them into times.
 pub fn read(path: &Path, fps: f64) -> Result<Cache> {
     Ok(match extension(path).as_str() {
         "pc2" => {
@@ -64,6 +66,19 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
                 frames: c.frames,
             }
         }
+        "abc" => {
+            let mut meshes = weft_exporters::abc::read_meshes(path)?;
+            if meshes.is_empty() {
+                bail!("{}: the archive holds no PolyMesh", path.display());
+            }
+            // The first mesh (a bake writes one a cloth).
+            let m = meshes.swap_remove(0);
+            Cache {
+                vertices: m.samples.first().map_or(0, |f| f.len()),
+                times: m.times.iter().map(|&t| t as f32).collect(),
+                frames: m.samples,
+            }
+        }
         "glb" => {
             let (times, frames) = weft_exporters::gltf::read_morph_animation(path)?;
             Cache {
@@ -73,7 +88,7 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
             }
         }
         other => bail!(
-            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .xml (Maya cache), .usda, .glb)",
+            "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .xml (Maya cache), .usda, .glb, .abc)",
             path.display()
         ),
     })
@@ -85,7 +100,7 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
 pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -> Result<()> {
     let Some(format) = Format::of_path(path) else {
         bail!(
-            "{}: cannot write `.{}` (known: .pc2, .mdd, .xml (Maya cache), .usda, .glb, or a folder for an OBJ sequence)",
+            "{}: cannot write `.{}` (known: .pc2, .mdd, .xml (Maya cache), .usda, .glb, .abc, or a folder for an OBJ sequence)",
             path.display(),
             extension(path)
         );
@@ -97,6 +112,7 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             match format {
                 Format::Usd => "a USD stage",
                 Format::Gltf => "a glTF file",
+                Format::Abc => "an Alembic archive",
                 _ => "an OBJ sequence",
             }
         );
@@ -106,12 +122,20 @@ pub fn write(path: &Path, cache: &Cache, fps: f64, faces: Option<&[Vec<u32>]>) -
             .with_context(|| format!("cannot create the folder {}", parent.display()))?;
     }
     let name = path.file_stem().and_then(|n| n.to_str()).unwrap_or("cloth");
-    let frame_of = |t: f32| t as f64 * fps;
+    // Times are f32: a frame number within 1e-4 of a whole one is that one.
+    let whole = |x: f64| {
+        if (x - x.round()).abs() < 1e-4 {
+            x.round()
+        } else {
+            x
+        }
+    };
+    let frame_of = |t: f32| whole(t as f64 * fps);
     let header = CacheHeader {
         faces,
         start: cache.times.first().map_or(0.0, |t| frame_of(*t)),
         step: match &cache.times[..] {
-            [a, b, ..] => (b - a) as f64 * fps,
+            [a, b, ..] => whole((b - a) as f64 * fps),
             _ => 1.0,
         },
         samples: cache.frames.len(),
@@ -145,7 +169,7 @@ pub fn bounds(frames: &[Vec<[f32; 3]>]) -> ([f32; 3], [f32; 3]) {
 pub fn describe(path: &Path, fps: f64) -> Result<String> {
     match extension(path).as_str() {
         "glb" if read(path, fps).is_ok_and(|c| c.frames.len() > 1) => describe_cache(path, fps),
-        "pc2" | "mdd" | "usda" | "xml" => describe_cache(path, fps),
+        "pc2" | "mdd" | "usda" | "xml" | "abc" => describe_cache(path, fps),
         _ => describe_mesh(path),
     }
 }
@@ -163,6 +187,7 @@ fn describe_cache(path: &Path, fps: f64) -> Result<String> {
         path.display(),
         match extension(path).as_str() {
             "xml" => "Maya (MCC/MCX)".to_string(),
+            "abc" => "Alembic".to_string(),
             e => e.to_uppercase(),
         },
         c.vertices,

@@ -87,7 +87,7 @@ mod defaults {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
-    /// Cache formats besides the rest mesh (`weft_exporters::Format`: pc2, mdd, mcc, usd,
+    /// Cache formats besides the rest mesh (`weft_exporters::Format`: pc2, mdd, mcc, usd, abc,
     /// gltf, obj, obj-plain).
     #[serde(default = "defaults::formats")]
     pub formats: Vec<Format>,

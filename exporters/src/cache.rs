@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use weft_importers::{GltfLayout, ObjLayout};
 
-use crate::{gltf, mcc, mdd, obj, pc2, usd, BodyTrack, ExportError};
+use crate::{abc, gltf, mcc, mdd, obj, pc2, usd, BodyTrack, ExportError};
 
 /// A cache format weft writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -28,6 +28,9 @@ pub enum Format {
     /// glTF binary with morph targets (`NAME.glb`; the input glTF itself, animated, when the
     /// cloth came from one).
     Gltf,
+    /// Alembic (`NAME.abc`, Ogawa): Maya, Houdini, Blender, Cinema 4D, Unreal; rigid bodies
+    /// as animated `Xform`s.
+    Abc,
     /// An OBJ per frame (`NAME_obj/`), textured as the input OBJ was.
     Obj,
     /// An OBJ per frame with positions and faces only (`NAME_obj_plain/`).
@@ -35,12 +38,13 @@ pub enum Format {
 }
 
 impl Format {
-    pub const ALL: [Format; 7] = [
+    pub const ALL: [Format; 8] = [
         Format::Pc2,
         Format::Mdd,
         Format::Mcc,
         Format::Usd,
         Format::Gltf,
+        Format::Abc,
         Format::Obj,
         Format::ObjPlain,
     ];
@@ -53,6 +57,7 @@ impl Format {
             Format::Mcc => "mcc",
             Format::Usd => "usd",
             Format::Gltf => "gltf",
+            Format::Abc => "abc",
             Format::Obj => "obj",
             Format::ObjPlain => "obj-plain",
         }
@@ -71,12 +76,13 @@ impl Format {
             Format::Mcc => format!("{name}.xml"),
             Format::Usd => format!("{name}.usda"),
             Format::Gltf => format!("{name}.glb"),
+            Format::Abc => format!("{name}.abc"),
             Format::Obj => format!("{name}_obj"),
             Format::ObjPlain => format!("{name}_obj_plain"),
         })
     }
 
-    /// The format a path names by its extension (`.pc2`, `.mdd`, `.xml`, `.usda`, `.glb`; no
+    /// The format a path names by its extension (`.pc2`, `.mdd`, `.xml`, `.usda`, `.glb`, `.abc`; no
     /// extension: a folder for a plain OBJ sequence).
     pub fn of_path(path: &Path) -> Option<Format> {
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
@@ -86,6 +92,7 @@ impl Format {
             "xml" => Format::Mcc,
             "usda" => Format::Usd,
             "glb" => Format::Gltf,
+            "abc" => Format::Abc,
             "" => Format::ObjPlain,
             _ => return None,
         })
@@ -108,6 +115,7 @@ impl Format {
             Format::Mcc => Box::new(mcc::MayaCacheWriter::create(path, header)?),
             Format::Usd => Box::new(usd::UsdWriter::create(path, header)?),
             Format::Gltf => Box::new(gltf::GltfWriter::create(path, header)?),
+            Format::Abc => Box::new(abc::AbcWriter::create(path, header)?),
             Format::Obj => Box::new(obj::ObjSequenceWriter::create(path, header, true)?),
             Format::ObjPlain => Box::new(obj::ObjSequenceWriter::create(path, header, false)?),
         })
@@ -351,7 +359,7 @@ pub(crate) mod tests {
                 _ => assert_eq!(Format::of_path(&path), Some(f), "{path:?}"),
             }
         }
-        assert!("abc".parse::<Format>().unwrap_err().contains("obj-plain"));
+        assert!("fbx".parse::<Format>().unwrap_err().contains("obj-plain"));
     }
 
     /// Writes two frames of two points through `format`'s writer (the formats' own round-trip

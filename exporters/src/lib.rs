@@ -1,10 +1,11 @@
 //! Vertex caches, one module per format holding its writer and its reader (for round trips and
-//! `weft convert`): PC2, MDD, Maya cache, USD, glTF and OBJ sequences. Every writer implements
+//! `weft convert`): PC2, MDD, Maya cache, USD, glTF, Alembic and OBJ sequences. Every writer implements
 //! [`CacheWriter`] and is opened from a [`CacheHeader`] by [`Format::create`] (a bake opens all
 //! of a cloth's with [`open`]); writers see only positions per frame, in the vertex order of the
 //! user's file, plus the rest mesh's faces; every file is an [`AtomicFile`], renamed into place
 //! when complete.
 
+pub mod abc;
 pub mod atomic;
 pub mod bodies;
 pub mod cache;

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 /// The targets, each with its corpus folder `fuzz/corpus/NAME`.
-pub const TARGETS: &[&str] = &["obj", "gltf", "pc2", "mdd", "mcc", "usd", "scene"];
+pub const TARGETS: &[&str] = &["obj", "gltf", "pc2", "mdd", "mcc", "usd", "abc", "scene"];
 
 /// Reads `data` as target `target`'s format; the result is dropped, only a panic matters.
 pub fn run(target: &str, data: &[u8]) {
@@ -36,6 +36,9 @@ pub fn run(target: &str, data: &[u8]) {
             if let Ok(text) = std::str::from_utf8(data) {
                 let _ = weft_exporters::usd::parse_points(path, text);
             }
+        }
+        "abc" => {
+            let _ = weft_exporters::abc::parse_meshes(path, data);
         }
         "scene" => {
             if let Ok(text) = std::str::from_utf8(data) {
