@@ -310,6 +310,7 @@ fn a_mesh_collider_holds_cloth_like_its_primitive() {
             c.shape = ShapeSpec::Mesh {
                 mesh: scene.parent().unwrap().join("table.gltf"),
                 nodes: vec!["Table".into()],
+                animation: None,
             };
             c.translation = [0.0; 3];
         } else {

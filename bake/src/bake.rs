@@ -35,6 +35,12 @@ pub fn world(loaded: &LoadedScene) -> World {
                 .attach(k, &particles, *body)
                 .expect("attachments are checked when the scene is built");
         }
+        for (collider, particles) in &c.bound {
+            let particles: Vec<usize> = particles.iter().map(|&p| p as usize).collect();
+            world
+                .bind(k, &particles, *collider)
+                .expect("bindings are checked when the scene is built");
+        }
     }
     world.wind_keys = s
         .wind_keys

@@ -119,10 +119,10 @@ fn fingerprint(loaded: &LoadedScene) -> u64 {
             h.bytes(&t.map(|i| i.to_le_bytes()).concat());
         }
         h.bytes(&c.model.pinned.iter().map(|&p| p as u8).collect::<Vec<_>>());
-        h.bytes(format!("{:?}", c.attached).as_bytes());
+        h.bytes(format!("{:?} {:?}", c.attached, c.bound).as_bytes());
     }
     for c in &loaded.colliders {
-        h.bytes(format!("{} {:?} {:?}", c.name, c.shape, c.track).as_bytes());
+        h.bytes(format!("{} {:?} {:?} {:?}", c.name, c.shape, c.track, c.animation()).as_bytes());
     }
     h.bytes(format!("{:?}", loaded.bodies).as_bytes());
     h.0

@@ -140,7 +140,8 @@ pub struct ClothSpec {
     /// Vertex groups (by name) or vertex indices (in the file's order, from 0) held fixed.
     #[serde(default)]
     pub pin: Vec<Pin>,
-    /// Particles carried by rigid bodies: `attach = [{ body = "pole", pin = ["edge"] }]`.
+    /// Particles carried by rigid bodies, `attach = [{ body = "pole", pin = ["edge"] }]`, or
+    /// held on a mesh collider's surface, `attach = [{ collider = "body", pin = ["collar"] }]`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub attach: Vec<AttachSpec>,
     /// Keep the cloth from passing through itself (costs a spatial hash a substep).
@@ -245,11 +246,17 @@ pub enum ShapeSpec {
     },
     /// A triangle mesh from a file (OBJ, glTF, GLB; colliders only), relative to the scene
     /// file, placed by `translation` and `rotation`; of a glTF, the mesh nodes named in
-    /// `nodes` (all if empty).
+    /// `nodes` (all if empty); deformed over time by `animation`.
     Mesh {
         mesh: PathBuf,
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         nodes: Vec<String>,
+        /// A vertex cache over the mesh's vertices in the file's order (PC2, MDD, Maya cache,
+        /// USD, GLB, Alembic; relative to the scene file) that deforms it: a character's body
+        /// baked by the package that animated it. Its vertices are interpolated between the
+        /// cache's samples at every substep; before the first and after the last, held.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        animation: Option<PathBuf>,
     },
 }
 
@@ -332,8 +339,13 @@ impl ShapeSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AttachSpec {
-    /// The `[[body]]`'s name.
-    pub body: String,
+    /// The `[[body]]` that carries them (its pose moves them, and they pull on it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<String>,
+    /// Or the mesh `[[collider]]` whose surface holds them: each keeps to the point of the
+    /// surface nearest it at rest as the mesh moves or deforms (a waistband on hips).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collider: Option<String>,
     /// Vertex groups or file vertex indices, as for `pin`.
     pub pin: Vec<Pin>,
 }
@@ -431,20 +443,26 @@ impl BodySpec {
 }
 
 impl ColliderSpec {
-    pub fn build(&self) -> Result<Collider> {
-        self.build_noting(&mut Vec::new())
+    /// The collider, its animation's frame numbers (PC2, USD) read at `fps`.
+    pub fn build(&self, fps: f64) -> Result<Collider> {
+        self.build_noting(fps, &mut Vec::new())
     }
 
     /// `build`, adding what the user should hear about to `warnings` (a mesh's dropped
     /// degenerate triangles, its open or non-manifold edges).
-    pub fn build_noting(&self, warnings: &mut Vec<String>) -> Result<Collider> {
+    pub fn build_noting(&self, fps: f64, warnings: &mut Vec<String>) -> Result<Collider> {
         let name = &self.name;
         let v = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
         if let Some(e) = self.shape.invalid() {
             bail!("collider `{name}`: {e}");
         }
+        let mut animation = None;
         let shape = match &self.shape {
-            ShapeSpec::Mesh { mesh: path, nodes } => {
+            ShapeSpec::Mesh {
+                mesh: path,
+                nodes,
+                animation: cache,
+            } => {
                 // Any triangles will do for a collider (open, non-manifold, in pieces).
                 let m = weft_importers::load_nodes_as(path, nodes, weft_importers::Role::Collider)
                     .with_context(|| format!("collider `{name}`"))?;
@@ -458,6 +476,9 @@ impl ColliderSpec {
                 let t = m.mesh.topology();
                 if t.non_manifold_edges > 0 || t.boundary_edges > 0 {
                     warnings.push(format!("collider `{name}`: {} is not a closed surface ({} open and {} non-manifold edges, {} piece(s)): it collides as a two-sided surface, with no inside to push a deep particle out of", path.display(), t.boundary_edges, t.non_manifold_edges, t.pieces));
+                }
+                if let Some(cache) = cache {
+                    animation = Some(vertex_animation(name, cache, &m, fps)?);
                 }
                 ColliderShape::Mesh {
                     vertices: m.mesh.positions,
@@ -473,6 +494,12 @@ impl ColliderSpec {
             None => (v(self.translation), v(self.rotation)),
         };
         let mut c = Collider::new(name, shape, translation, rotation);
+        if let Some(a) = animation {
+            if !self.keys.is_empty() {
+                bail!("collider `{name}`: a deforming mesh cannot also have keys (bake its motion into the animation)");
+            }
+            c = c.with_animation(a, 0.0).map_err(|e| anyhow::anyhow!(e))?;
+        }
         c.friction = self.friction;
         c.thickness = self.thickness;
         if !self.keys.is_empty() {
@@ -495,10 +522,59 @@ impl ColliderSpec {
     }
 }
 
+/// A collider mesh's vertex cache, from the file's vertex order onto the welded vertices the
+/// collider has (a cache of another vertex count is refused, naming both files).
+fn vertex_animation(
+    name: &str,
+    cache: &Path,
+    mesh: &ImportedMesh,
+    fps: f64,
+) -> Result<weft_core::VertexAnimation> {
+    let c = crate::caches::read(cache, fps).with_context(|| format!("collider `{name}`"))?;
+    if c.vertices != mesh.file_to_sim.len() {
+        bail!(
+            "collider `{name}`: {} moves {} vertices, but its mesh has {} in its file: the cache was not made for this mesh",
+            cache.display(),
+            c.vertices,
+            mesh.file_to_sim.len()
+        );
+    }
+    if c.frames.is_empty() {
+        bail!("collider `{name}`: {} holds no frames", cache.display());
+    }
+    if c.times.windows(2).any(|w| w[1] <= w[0]) {
+        bail!(
+            "collider `{name}`: {}'s frames are not in increasing time",
+            cache.display()
+        );
+    }
+    // Each welded vertex takes the first file vertex that maps to it.
+    let mut first = vec![0; mesh.mesh.positions.len()];
+    for (k, &s) in mesh.file_to_sim.iter().enumerate().rev() {
+        first[s as usize] = k;
+    }
+    let frames = c
+        .frames
+        .iter()
+        .map(|f| {
+            first
+                .iter()
+                .map(|&k| Vec3::new(f[k][0] as f64, f[k][1] as f64, f[k][2] as f64))
+                .collect()
+        })
+        .collect();
+    Ok(weft_core::VertexAnimation {
+        times: c.times.iter().map(|&t| t as f64).collect(),
+        frames,
+    })
+}
+
 /// A cloth ready to simulate: its mesh as imported and the model built from it.
 pub struct LoadedCloth {
     /// Particles carried by bodies: (body index, particles).
     pub attached: Vec<(usize, Vec<u32>)>,
+    /// Particles held on mesh colliders' surfaces: (collider index, particles).
+    pub bound: Vec<(usize, Vec<u32>)>,
     pub name: String,
     pub imported: ImportedMesh,
     /// The model, of the imported mesh or of its refinement (`edge_length`), whose first
@@ -669,8 +745,14 @@ impl Scene {
             *dir = base.join(&*dir);
         }
         for c in &mut scene.colliders {
-            if let ShapeSpec::Mesh { mesh, .. } = &mut c.shape {
+            if let ShapeSpec::Mesh {
+                mesh, animation, ..
+            } = &mut c.shape
+            {
                 *mesh = base.join(&*mesh);
+                if let Some(a) = animation {
+                    *a = base.join(&*a);
+                }
             }
         }
         scene.presets.extend_from_slice(extra_presets);
@@ -723,22 +805,44 @@ impl Scene {
             };
             let mut pins = resolve(&spec.pin)?;
             let mut attached = Vec::new();
+            let mut bound = Vec::new();
             for a in &spec.attach {
-                let body =
-                    self.bodies
-                        .iter()
-                        .position(|b| b.name == a.body)
-                        .with_context(|| {
-                            format!(
-                        "cloth `{}`: attached to `{}`, which is not a [[body]] (bodies: {})",
-                        spec.name,
-                        a.body,
-                        self.bodies.iter().map(|b| b.name.as_str()).collect::<Vec<_>>().join(", ")
-                    )
-                        })?;
+                let names = |list: Vec<&str>| list.join(", ");
                 let particles = resolve(&a.pin)?;
                 pins.extend_from_slice(&particles);
-                attached.push((body, particles));
+                match (&a.body, &a.collider) {
+                    (Some(body), None) => {
+                        let i = self.bodies.iter().position(|b| &b.name == body).with_context(|| {
+                            format!(
+                                "cloth `{}`: attached to `{body}`, which is not a [[body]] (bodies: {})",
+                                spec.name,
+                                names(self.bodies.iter().map(|b| b.name.as_str()).collect())
+                            )
+                        })?;
+                        attached.push((i, particles));
+                    }
+                    (None, Some(collider)) => {
+                        let i = self.colliders.iter().position(|c| &c.name == collider).with_context(|| {
+                            format!(
+                                "cloth `{}`: attached to `{collider}`, which is not a [[collider]] (colliders: {})",
+                                spec.name,
+                                names(self.colliders.iter().map(|c| c.name.as_str()).collect())
+                            )
+                        })?;
+                        if !matches!(self.colliders[i].shape, ShapeSpec::Mesh { .. }) {
+                            bail!(
+                                "cloth `{}`: attached to collider `{collider}`, a {}: only a mesh's surface can hold cloth",
+                                spec.name,
+                                self.colliders[i].shape.name()
+                            );
+                        }
+                        bound.push((i, particles));
+                    }
+                    _ => bail!(
+                        "cloth `{}`: each attach names one `body` or one `collider`",
+                        spec.name
+                    ),
+                }
             }
             let levels = match spec.edge_length {
                 Some(l) if l.is_finite() && l > 0.0 => imported.mesh.refine_levels(l),
@@ -757,7 +861,7 @@ impl Scene {
                 Some(l) if l.is_finite() && l > 0.0 => {
                     let r = imported.mesh.refine(l);
                     pins = r.extend(&pins);
-                    for (_, particles) in &mut attached {
+                    for (_, particles) in attached.iter_mut().chain(&mut bound) {
                         *particles = r.extend(particles);
                     }
                     Some(r)
@@ -792,6 +896,7 @@ impl Scene {
                 imported,
                 model,
                 attached,
+                bound,
                 coarse,
             });
         }
@@ -799,7 +904,7 @@ impl Scene {
         let colliders = self
             .colliders
             .iter()
-            .map(|c| c.build_noting(&mut warnings))
+            .map(|c| c.build_noting(self.fps, &mut warnings))
             .collect::<Result<Vec<_>>>()?;
         let bodies = self
             .bodies

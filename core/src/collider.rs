@@ -1,12 +1,13 @@
-//! Colliders as parry shapes (static, keyframed, or driven by a rapier rigid body), and the
-//! continuous contact pass every solver runs after its update.
+//! Colliders as parry shapes (static, keyframed, driven by a rapier rigid body, or a triangle mesh
+//! that deforms over time, as a character's body does), and the continuous contact pass every
+//! solver runs after its update.
 //!
 //! This file is the seam to parry (glam types, f32): everything else in weft is nalgebra f64.
 
 use nalgebra::UnitQuaternion;
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Pose, Vector};
-use parry3d::query::Ray;
+use parry3d::query::{PointQueryWithLocation, Ray};
 use std::sync::Arc;
 
 use parry3d::shape::{
@@ -90,6 +91,40 @@ pub fn bracket<K>(keys: &[K], time: impl Fn(&K) -> f64, t: f64) -> (usize, usize
     (after - 1, after, ((t - ta) / (tb - ta)).clamp(0.0, 1.0))
 }
 
+/// A mesh collider's vertices over time (a vertex cache over its mesh, in its own frame): one
+/// frame of positions per time (s, increasing), linear between them, held outside them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VertexAnimation {
+    pub times: Vec<f64>,
+    pub frames: Vec<Vec<Vec3>>,
+}
+
+impl VertexAnimation {
+    /// The vertices at time `t`, into `out`.
+    pub fn at(&self, t: f64, out: &mut Vec<Vec3>) {
+        let (a, b, s) = bracket(&self.times, |t| *t, t);
+        out.clear();
+        out.extend(
+            self.frames[a]
+                .iter()
+                .zip(&self.frames[b])
+                .map(|(p, q)| p.lerp(q, s)),
+        );
+    }
+}
+
+/// Where a deforming mesh is: its vertices now and at the substep's start (in the collider's
+/// frame), the times of both, and the shape it had then.
+#[derive(Clone)]
+struct Deformation {
+    animation: Arc<VertexAnimation>,
+    triangles: Vec<[u32; 3]>,
+    previous: Vec<Vec3>,
+    current: Vec<Vec3>,
+    times: (f64, f64),
+    previous_parry: Arc<dyn Shape>,
+}
+
 /// A collider's pose and motion, exactly (see `Collider::motion`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ColliderMotion {
@@ -99,6 +134,9 @@ pub struct ColliderMotion {
     pub previous: ([f32; 3], [f32; 4]),
     pub linear_velocity: [f64; 3],
     pub angular_velocity: [f64; 3],
+    /// A deforming mesh's times at the substep's start and end (its vertices follow from them).
+    /// Always written: checkpoints are not self-describing.
+    pub deformation_times: Option<(f64, f64)>,
 }
 
 /// A collider: a shape placed at `translation` with rotation `rotation` (axis × angle, rad). One
@@ -126,6 +164,7 @@ pub struct Collider {
     aabb: Aabb,
     linear_velocity: Vec3,
     angular_velocity: Vec3,
+    deformation: Option<Box<Deformation>>,
 }
 
 fn to_parry(v: &Vec3) -> Vector {
@@ -160,17 +199,7 @@ impl Collider {
             ColliderShape::Mesh {
                 vertices,
                 triangles,
-            } => {
-                let v: Vec<Vector> = vertices.iter().map(to_parry).collect();
-                // Oriented (pseudo-normals: behind the surface is inside) where the mesh allows.
-                let flags = TriMeshFlags::ORIENTED | TriMeshFlags::MERGE_DUPLICATE_VERTICES;
-                match TriMesh::with_flags(v.clone(), triangles.clone(), flags) {
-                    Ok(m) => Arc::new(m),
-                    Err(_) => Arc::new(
-                        TriMesh::new(v, triangles.clone()).expect("a mesh checked by its importer"),
-                    ),
-                }
-            }
+            } => triangle_mesh(vertices, triangles),
         };
         let pose = Pose::new(to_parry(&translation), to_parry(&rotation));
         let aabb = parry.compute_aabb(&pose);
@@ -189,12 +218,150 @@ impl Collider {
             aabb,
             linear_velocity: Vec3::zeros(),
             angular_velocity: Vec3::zeros(),
+            deformation: None,
         }
     }
 
-    /// Whether the collider moves (keyframed or a rigid body).
+    /// A mesh collider whose vertices follow `animation` (in the collider's frame, placed by
+    /// its translation and rotation); it starts as the animation is at time `t`. An animation
+    /// of another vertex count than the mesh, or on another shape, is refused.
+    pub fn with_animation(mut self, animation: VertexAnimation, t: f64) -> Result<Self, String> {
+        let ColliderShape::Mesh {
+            vertices,
+            triangles,
+        } = &self.shape
+        else {
+            return Err(format!("collider `{}`: only a mesh can deform", self.name));
+        };
+        if animation.frames.is_empty() || animation.frames.len() != animation.times.len() {
+            return Err(format!(
+                "collider `{}`: an animation needs a time per frame",
+                self.name
+            ));
+        }
+        if let Some(f) = animation.frames.iter().find(|f| f.len() != vertices.len()) {
+            return Err(format!(
+                "collider `{}`: its animation moves {} vertices, its mesh has {}",
+                self.name,
+                f.len(),
+                vertices.len()
+            ));
+        }
+        let mut current = Vec::new();
+        animation.at(t, &mut current);
+        let triangles = triangles.clone();
+        self.parry = triangle_mesh(&current, &triangles);
+        self.aabb = self.parry.compute_aabb(&self.pose);
+        self.deformation = Some(Box::new(Deformation {
+            animation: Arc::new(animation),
+            triangles,
+            previous: current.clone(),
+            current,
+            times: (t, t),
+            previous_parry: self.parry.clone(),
+        }));
+        Ok(self)
+    }
+
+    /// Whether the collider's vertices follow an animation.
+    pub fn deforms(&self) -> bool {
+        self.deformation.is_some()
+    }
+
+    /// Moves a deforming mesh's vertices to where its animation has them at `t1`, a step of
+    /// `h` after the last: the shape it had becomes the step's start.
+    pub fn deform_to(&mut self, t1: f64, h: f64) {
+        let Some(d) = self.deformation.as_deref_mut() else {
+            return;
+        };
+        std::mem::swap(&mut d.previous, &mut d.current);
+        d.animation.at(t1, &mut d.current);
+        d.times = (t1 - h, t1);
+        d.previous_parry =
+            std::mem::replace(&mut self.parry, triangle_mesh(&d.current, &d.triangles));
+        self.aabb = d
+            .previous_parry
+            .compute_aabb(&self.pose)
+            .merged(&self.parry.compute_aabb(&self.pose));
+    }
+
+    /// The animation a deforming mesh follows.
+    pub fn animation(&self) -> Option<&VertexAnimation> {
+        self.deformation.as_ref().map(|d| &*d.animation)
+    }
+
+    /// Where on a mesh collider's surface `p` is nearest, now: the triangle, the barycentric
+    /// weights of the nearest point, and `p`'s offset from it in the triangle's own frame
+    /// (along its first edge, its normal, and their cross product), which `surface_point`
+    /// rebuilds as the surface moves. `None` for other shapes.
+    pub fn nearest_on_surface(&self, p: &Vec3) -> Option<(usize, [f64; 3], Vec3)> {
+        let vertices = self.mesh_vertices(false)?;
+        let mesh = self.parry.as_trimesh()?;
+        let (_, (triangle, _)) = mesh.project_local_point_and_get_location(
+            self.pose.inverse_transform_point(to_parry(p)),
+            false,
+        );
+        let [a, b, c] = *self.triangles()?.get(triangle as usize)?;
+        let (a, b, c) = (
+            &vertices[a as usize],
+            &vertices[b as usize],
+            &vertices[c as usize],
+        );
+        // In f64 from here: parry found the triangle, the point on it is ours.
+        let local =
+            UnitQuaternion::from_scaled_axis(self.rotation).inverse() * (p - self.translation);
+        let w = barycentric(&local, a, b, c);
+        let (t, n, s) = triangle_frame(a, b, c)?;
+        let d = local - (a * w[0] + b * w[1] + c * w[2]);
+        Some((
+            triangle as usize,
+            w,
+            Vec3::new(d.dot(&t), d.dot(&n), d.dot(&s)),
+        ))
+    }
+
+    /// The point at `offset` (in the triangle's frame) from the surface point with barycentric
+    /// weights `w` of `triangle` (see `nearest_on_surface`), in world coordinates, where the
+    /// surface was at the step's start (`start`) or is now.
+    pub fn surface_point(&self, triangle: usize, w: [f64; 3], offset: Vec3, start: bool) -> Vec3 {
+        let (Some(vertices), Some(triangles)) = (self.mesh_vertices(start), self.triangles())
+        else {
+            return self.translation;
+        };
+        let [a, b, c] = triangles[triangle];
+        let (a, b, c) = (
+            &vertices[a as usize],
+            &vertices[b as usize],
+            &vertices[c as usize],
+        );
+        let (t, n, s) = triangle_frame(a, b, c).unwrap_or((Vec3::x(), Vec3::y(), Vec3::z()));
+        let local = a * w[0] + b * w[1] + c * w[2] + t * offset.x + n * offset.y + s * offset.z;
+        if start && self.previous_pose != self.pose {
+            // A rigid motion's start is known as parry holds it (f32).
+            return from_parry(self.previous_pose.transform_point(to_parry(&local)));
+        }
+        self.translation + UnitQuaternion::from_scaled_axis(self.rotation) * local
+    }
+
+    /// A mesh collider's vertices (in its frame) at the step's start or now.
+    fn mesh_vertices(&self, start: bool) -> Option<&[Vec3]> {
+        match (&self.deformation, &self.shape) {
+            (Some(d), _) => Some(if start { &d.previous } else { &d.current }),
+            (None, ColliderShape::Mesh { vertices, .. }) => Some(vertices),
+            _ => None,
+        }
+    }
+
+    fn triangles(&self) -> Option<&[[u32; 3]]> {
+        match &self.shape {
+            ColliderShape::Mesh { triangles, .. } => Some(triangles),
+            _ => None,
+        }
+    }
+
+    /// Whether the collider moves (keyframed, a rigid body, or deforming).
     pub fn moves(&self) -> bool {
-        self.track.is_some() || self.body.is_some()
+        self.track.is_some() || self.body.is_some() || self.deformation.is_some()
     }
 
     /// Moves the collider to `translation` and `rotation` (axis × angle) over a step of `h`
@@ -227,6 +394,7 @@ impl Collider {
             previous: pose(&self.previous_pose),
             linear_velocity: self.linear_velocity.into(),
             angular_velocity: self.angular_velocity.into(),
+            deformation_times: self.deformation.as_ref().map(|d| d.times),
         }
     }
 
@@ -246,13 +414,66 @@ impl Collider {
             .parry
             .compute_aabb(&self.previous_pose)
             .merged(&self.parry.compute_aabb(&self.pose));
+        if let (Some(d), Some((t0, t1))) = (self.deformation.as_deref_mut(), m.deformation_times) {
+            d.animation.at(t0, &mut d.previous);
+            d.animation.at(t1, &mut d.current);
+            d.times = (t0, t1);
+            d.previous_parry = triangle_mesh(&d.previous, &d.triangles);
+            self.parry = triangle_mesh(&d.current, &d.triangles);
+            self.aabb = d
+                .previous_parry
+                .compute_aabb(&self.pose)
+                .merged(&self.parry.compute_aabb(&self.pose));
+        }
     }
 
-    /// Velocity of the collider's surface at world point `p` (v + ω × (p − x)); zero for a
-    /// collider that has never moved.
+    /// Velocity of the collider's surface at world point `p`: v + ω × (p − x) for a rigid one
+    /// (zero for one that has never moved); for a deforming mesh, its vertices' velocities
+    /// over the step interpolated at the nearest point of its surface (barycentric).
     #[inline]
     pub fn velocity_at(&self, p: &Vec3) -> Vec3 {
-        self.linear_velocity + self.angular_velocity.cross(&(p - self.translation))
+        match &self.deformation {
+            None => self.linear_velocity + self.angular_velocity.cross(&(p - self.translation)),
+            Some(d) => {
+                let h = d.times.1 - d.times.0;
+                if h <= 0.0 {
+                    return Vec3::zeros();
+                }
+                let local = from_parry(self.pose.inverse_transform_point(to_parry(p)));
+                let u = self.surface_displacement(
+                    &self.parry,
+                    &d.current,
+                    &d.previous,
+                    &d.current,
+                    &local,
+                );
+                from_parry(self.pose.rotation * to_parry(&(u / h)))
+            }
+        }
+    }
+
+    /// How the surface point of `shape` nearest `local` (in the collider's frame) moved from
+    /// `from` to `to` (the vertices at the step's two ends), interpolated over its triangle;
+    /// `shape` is the mesh at `from` or at `to`, whose vertices `at` are.
+    fn surface_displacement(
+        &self,
+        shape: &Arc<dyn Shape>,
+        at: &[Vec3],
+        from: &[Vec3],
+        to: &[Vec3],
+        local: &Vec3,
+    ) -> Vec3 {
+        let (Some(mesh), Some(d)) = (shape.as_trimesh(), self.deformation.as_deref()) else {
+            return Vec3::zeros();
+        };
+        let (proj, (triangle, _)) =
+            mesh.project_local_point_and_get_location(to_parry(local), false);
+        let Some(&[a, b, c]) = d.triangles.get(triangle as usize) else {
+            return Vec3::zeros();
+        };
+        let (a, b, c) = (a as usize, b as usize, c as usize);
+        let w = barycentric(&from_parry(proj.point), &at[a], &at[b], &at[c]);
+        (to[a] - from[a]) * w[0] + (to[b] - from[b]) * w[1] + (to[c] - from[c]) * w[2]
     }
 
     /// Where the shape's frame sits, m.
@@ -294,13 +515,13 @@ impl Collider {
 
     /// Signed distance from the surface (negative inside) and the outward normal there.
     pub fn signed_distance(&self, p: &Vec3) -> (f64, Vec3) {
-        self.signed_distance_in(&self.pose, p)
+        self.signed_distance_in(&*self.parry, &self.pose, p)
     }
 
-    /// `signed_distance` with the shape at `pose`.
-    fn signed_distance_in(&self, pose: &Pose, p: &Vec3) -> (f64, Vec3) {
+    /// `signed_distance` from `shape` at `pose`.
+    fn signed_distance_in(&self, shape: &dyn Shape, pose: &Pose, p: &Vec3) -> (f64, Vec3) {
         let local = pose.inverse_transform_point(to_parry(p));
-        let (proj, feature) = self.parry.project_local_point_and_get_feature(local);
+        let (proj, feature) = shape.project_local_point_and_get_feature(local);
         let offset = from_parry(local) - from_parry(proj.point);
         let d = offset.norm();
         let local_normal = if d > 1e-9 {
@@ -311,7 +532,7 @@ impl Collider {
             }
         } else {
             // On the surface: the feature's normal, else away from the shape's centre.
-            self.parry
+            shape
                 .feature_normal_at_point(0, feature, proj.point)
                 .map(from_parry)
                 .unwrap_or_else(|| from_parry(local).try_normalize(1e-12).unwrap_or(Vec3::y()))
@@ -340,13 +561,32 @@ impl Collider {
         Some((t, c.dist as f64, from_parry(c.normal2)))
     }
 
+    /// The path `from → to` in the shape's own frame: `from` against the shape where it was at
+    /// the step's start, `to` against where it is. For a deforming mesh, `from` is carried by
+    /// the motion of the surface point nearest it (the surface's local motion over the step,
+    /// as a rigid collider's frame carries a point), so a fast limb meets the cloth it sweeps.
+    fn path_in_frame(&self, from: &Vec3, to: &Vec3) -> (Vector, Vector) {
+        let mut a = self.previous_pose.inverse_transform_point(to_parry(from));
+        let b = self.pose.inverse_transform_point(to_parry(to));
+        if let Some(d) = &self.deformation {
+            let u = self.surface_displacement(
+                &d.previous_parry,
+                &d.previous,
+                &d.previous,
+                &d.current,
+                &from_parry(a),
+            );
+            a += to_parry(&u);
+        }
+        (a, b)
+    }
+
     /// Where the straight path `from → to` first enters the shape, with the outward normal there.
     /// For a moving collider the path is taken in the shape's own frame (`from` against where
     /// it was at the step's start, `to` against where it is), so a particle cannot slip through
     /// a fast or thin collider; the point returned is on the shape where it is now.
     pub fn first_hit(&self, from: &Vec3, to: &Vec3) -> Option<(Vec3, Vec3)> {
-        let a = self.previous_pose.inverse_transform_point(to_parry(from));
-        let b = self.pose.inverse_transform_point(to_parry(to));
+        let (a, b) = self.path_in_frame(from, to);
         let ray = Ray::new(a, b - a);
         let hit = self.parry.cast_local_ray_and_get_normal(&ray, 1.0, true)?;
         let local = a + (b - a) * hit.time_of_impact;
@@ -457,7 +697,11 @@ impl Collider {
     /// same projection as `signed_distance` (parry's containment test disagrees with it on some
     /// boundary points, and such a particle must not be sent through to a far face).
     fn was_outside(&self, p: &Vec3) -> bool {
-        self.signed_distance_in(&self.previous_pose, p).0 >= 0.0
+        let shape = self
+            .deformation
+            .as_ref()
+            .map_or(&self.parry, |d| &d.previous_parry);
+        self.signed_distance_in(&**shape, &self.previous_pose, p).0 >= 0.0
     }
 
     /// Signed distance and normal of a particle at `p` from a collider that may have moved over
@@ -482,8 +726,7 @@ impl Collider {
     fn crossed(&self, from: &Vec3, to: &Vec3, distance: f64) -> Option<(Vec3, Vec3)> {
         // The path (in the shape's frame) cannot reach the shape if it is shorter than the
         // distance from its end to the surface.
-        let a = self.previous_pose.inverse_transform_point(to_parry(from));
-        let b = self.pose.inverse_transform_point(to_parry(to));
+        let (a, b) = self.path_in_frame(from, to);
         if ((b - a).length() as f64) < distance || !self.was_outside(from) {
             return None;
         }
@@ -530,6 +773,41 @@ impl Collider {
             a.max(b) >= lo[k] - m && a.min(b) <= hi[k] + m
         })
     }
+}
+
+/// A triangle mesh as parry holds it: oriented (pseudo-normals: behind the surface is inside)
+/// where the mesh allows, its triangles in the given order and on the given vertices (so a
+/// deforming mesh's triangle `i` is ours).
+fn triangle_mesh(vertices: &[Vec3], triangles: &[[u32; 3]]) -> Arc<dyn Shape> {
+    let v: Vec<Vector> = vertices.iter().map(to_parry).collect();
+    match TriMesh::with_flags(v.clone(), triangles.to_vec(), TriMeshFlags::ORIENTED) {
+        Ok(m) => Arc::new(m),
+        Err(_) => {
+            Arc::new(TriMesh::new(v, triangles.to_vec()).expect("a mesh checked by its importer"))
+        }
+    }
+}
+
+/// A triangle's orthonormal frame: along its first edge, its normal (counter-clockwise), and
+/// their cross product; `None` for a triangle without area.
+fn triangle_frame(a: &Vec3, b: &Vec3, c: &Vec3) -> Option<(Vec3, Vec3, Vec3)> {
+    let t = (b - a).try_normalize(1e-20)?;
+    let n = (b - a).cross(&(c - a)).try_normalize(1e-20)?;
+    Some((t, n, t.cross(&n)))
+}
+
+/// Barycentric coordinates of `p` (on or near the triangle `a b c`), clamped to the triangle.
+fn barycentric(p: &Vec3, a: &Vec3, b: &Vec3, c: &Vec3) -> [f64; 3] {
+    let (e1, e2, r) = (b - a, c - a, p - a);
+    let (d11, d12, d22) = (e1.dot(&e1), e1.dot(&e2), e2.dot(&e2));
+    let det = d11 * d22 - d12 * d12;
+    if det.abs() < 1e-30 {
+        return [1.0, 0.0, 0.0];
+    }
+    let (r1, r2) = (r.dot(&e1), r.dot(&e2));
+    let v = ((d22 * r1 - d12 * r2) / det).clamp(0.0, 1.0);
+    let w = ((d11 * r2 - d12 * r1) / det).clamp(0.0, 1.0 - v);
+    [1.0 - v - w, v, w]
 }
 
 #[cfg(test)]

@@ -21,7 +21,7 @@ pub mod state;
 pub mod world;
 
 pub use bodies::{Bodies, BodyDesc};
-pub use collider::{Collider, ColliderShape, Key, Track};
+pub use collider::{Collider, ColliderShape, Key, Track, VertexAnimation};
 pub use material::Material;
 pub use mesh::{MeshIssue, TriMesh};
 pub use model::{BendingModel, ClothModel, ModelError};

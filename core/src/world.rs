@@ -179,6 +179,16 @@ struct Attachment {
     velocity: Vec3,
 }
 
+/// A cloth particle held on a mesh collider's surface (see `World::bind`).
+struct Binding {
+    cloth: usize,
+    particle: usize,
+    collider: usize,
+    triangle: usize,
+    weights: [f64; 3],
+    offset: Vec3,
+}
+
 /// Everything about a world that changes as it steps, exactly: with the scene it was built from,
 /// enough to go on bit for bit (see `World::checkpoint`).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
@@ -221,6 +231,8 @@ pub struct World {
     pub wind_keys: Vec<(f64, Vec3)>,
     /// Cloth particles carried by rigid bodies (pinned in their cloth's model).
     attachments: Vec<Attachment>,
+    /// Cloth particles bound to a mesh collider's surface (pinned in their cloth's model).
+    bindings: Vec<Binding>,
     elastic_scratch: Vec<Vec3>,
     reactions: Mutex<Vec<Reaction>>,
     start_velocities: Vec<Vec3>,
@@ -240,6 +252,7 @@ impl World {
             bodies: None,
             wind_keys: Vec::new(),
             attachments: Vec::new(),
+            bindings: Vec::new(),
             elastic_scratch: Vec::new(),
             reactions: Mutex::new(Vec::new()),
             start_velocities: Vec::new(),
@@ -290,6 +303,61 @@ impl World {
         Ok(())
     }
 
+    /// Binds `particles` of cloth `cloth` (pinned in its model) to the surface of mesh collider
+    /// `collider` where they are now: each keeps to the nearest point of its surface (a point of
+    /// a triangle, by its barycentric weights) and its offset from it in the triangle's frame,
+    /// as the mesh moves or deforms (a waistband on hips, a collar on shoulders).
+    pub fn bind(
+        &mut self,
+        cloth: usize,
+        particles: &[usize],
+        collider: usize,
+    ) -> Result<(), String> {
+        let c = &self.cloths[cloth];
+        let surface = self
+            .colliders
+            .get(collider)
+            .ok_or_else(|| format!("no collider {collider}"))?;
+        for &i in particles {
+            if !c.model.pinned[i] {
+                return Err(format!(
+                    "cloth `{}`: particle {i} must be pinned in its model to be bound",
+                    c.name
+                ));
+            }
+            let (triangle, weights, offset) = surface
+                .nearest_on_surface(&c.state.positions[i])
+                .ok_or_else(|| {
+                    format!(
+                        "collider `{}` is not a mesh: only a mesh's surface can hold cloth",
+                        surface.name
+                    )
+                })?;
+            self.bindings.push(Binding {
+                cloth,
+                particle: i,
+                collider,
+                triangle,
+                weights,
+                offset,
+            });
+        }
+        Ok(())
+    }
+
+    /// Puts bound particles on their surfaces where they were at the substep's start, moving at
+    /// the velocity that brings them to where the surfaces are at its end.
+    fn follow(&mut self, h: f64) {
+        for b in &self.bindings {
+            let c = &self.colliders[b.collider];
+            let from = c.surface_point(b.triangle, b.weights, b.offset, true);
+            let to = c.surface_point(b.triangle, b.weights, b.offset, false);
+            let s = &mut self.cloths[b.cloth].state;
+            s.positions[b.particle] = from;
+            s.velocities[b.particle] = (to - from) / h;
+        }
+    }
+
     /// Puts carried particles where their bodies are now, moving with them: the solvers move a
     /// pin at its velocity over the substep.
     fn carry(&mut self) {
@@ -338,14 +406,18 @@ impl World {
         self.wind_keys[a].1.lerp(&self.wind_keys[b].1, s)
     }
 
-    /// Moves keyframed colliders to time `t1` and bodies' colliders to where they will be after
-    /// `h`; returns how many moved.
+    /// Moves keyframed colliders to time `t1`, deforming meshes to their shape at `t1`, and
+    /// bodies' colliders to where they will be after `h`; returns how many moved.
     fn move_colliders(&mut self, t1: f64, h: f64) -> usize {
         let mut moved = 0;
         for c in &mut self.colliders {
             if let Some(track) = &c.track {
                 let (x, r) = track.pose_at(t1);
                 c.move_to(x, r, h);
+                moved += 1;
+            }
+            if c.deforms() {
+                c.deform_to(t1, h);
                 moved += 1;
             }
         }
@@ -383,7 +455,7 @@ impl World {
             colliders: self
                 .colliders
                 .iter()
-                .map(|c| (c.track.is_some() || c.body.is_some()).then(|| c.motion()))
+                .map(|c| c.moves().then(|| c.motion()))
                 .collect(),
             bodies: self.bodies.as_ref().map(|b| b.checkpoint()).transpose()?,
             attachments: self.attachments.iter().map(|a| a.velocity.into()).collect(),
@@ -478,7 +550,10 @@ impl World {
         let mut stats = FrameStats::default();
         self.frame += 1;
         let moving = self.bodies.is_some()
-            || self.colliders.iter().any(|c| c.track.is_some())
+            || self
+                .colliders
+                .iter()
+                .any(|c| c.track.is_some() || c.deforms())
             || !self.wind_keys.is_empty()
             || self.air.gusty();
         if !moving {
@@ -509,6 +584,9 @@ impl World {
                 stats.collider_moves += self.move_colliders(t1, h);
                 if !self.attachments.is_empty() {
                     self.carry();
+                }
+                if !self.bindings.is_empty() {
+                    self.follow(h);
                 }
                 {
                     let mut r = self.reactions.lock().unwrap();

@@ -365,6 +365,19 @@ fn write_object(
     Ok((ogawa.group(&entries)?, hash))
 }
 
+/// A rotation `r` and translation `t` as Alembic's 4 × 4 matrix for row vectors (p' = p M):
+/// the rows are the columns of `r`, then `t`.
+fn row_matrix(r: &nalgebra::Matrix3<f64>, t: [f64; 3]) -> [f64; 16] {
+    let mut m = IDENTITY;
+    for i in 0..3 {
+        for j in 0..3 {
+            m[i * 4 + j] = r[(j, i)];
+        }
+        m[12 + i] = t[i];
+    }
+    m
+}
+
 fn f32_bytes(values: impl IntoIterator<Item = f32>) -> Vec<u8> {
     values.into_iter().flat_map(f32::to_le_bytes).collect()
 }
@@ -476,27 +489,10 @@ fn matrix(t: [f32; 3], q: [f32; 4]) -> [f64; 16] {
         q[1] as f64,
         q[2] as f64,
     ));
-    let r = q.to_rotation_matrix();
-    let m = r.matrix();
-    // p' = p M: row i of M is column i of R.
-    [
-        m[(0, 0)],
-        m[(1, 0)],
-        m[(2, 0)],
-        0.0,
-        m[(0, 1)],
-        m[(1, 1)],
-        m[(2, 1)],
-        0.0,
-        m[(0, 2)],
-        m[(1, 2)],
-        m[(2, 2)],
-        0.0,
-        t[0] as f64,
-        t[1] as f64,
-        t[2] as f64,
-        1.0,
-    ]
+    row_matrix(
+        q.to_rotation_matrix().matrix(),
+        [t[0] as f64, t[1] as f64, t[2] as f64],
+    )
 }
 
 impl CacheWriter for AbcWriter {
@@ -650,7 +646,8 @@ impl CacheWriter for AbcWriter {
 // The reader.
 
 /// A mesh read from an archive: its path in the hierarchy, faces (corners counter-clockwise,
-/// as weft and OBJ wind them), and its points at each sample's time.
+/// as weft and OBJ wind them), and its points at each sample's time, placed by the `Xform`s
+/// above it (world space).
 #[derive(Clone, Debug, PartialEq)]
 pub struct AbcMesh {
     pub path: String,
@@ -849,6 +846,18 @@ impl<'a> Archive<'a> {
 
     /// Sample `i` of an array property: its bytes after the key.
     fn array_sample(&self, group: &[u64], h: &Header, i: u32) -> Result<Vec<u8>, ExportError> {
+        self.sample(group, h, i, 2)
+    }
+
+    /// Sample `i` of a property whose samples take `per` entries each (2 for an array: the
+    /// data and its dimensions; 1 for a scalar).
+    fn sample(
+        &self,
+        group: &[u64],
+        h: &Header,
+        i: u32,
+        per: usize,
+    ) -> Result<Vec<u8>, ExportError> {
         // Samples before the first change are the first; after the last change, the last.
         let stored = if i < h.first_changed || h.last_changed == 0 {
             0
@@ -856,7 +865,7 @@ impl<'a> Archive<'a> {
             i.min(h.last_changed) - h.first_changed + 1
         };
         let entry = group
-            .get(2 * stored as usize)
+            .get(per * stored as usize)
             .ok_or_else(|| self.bad(format!("`{}` has no sample {i}", h.name)))?;
         let mut d = self.data(*entry)?;
         d.drain(..d.len().min(16));
@@ -868,6 +877,7 @@ impl<'a> Archive<'a> {
         object: u64,
         path: &str,
         depth: usize,
+        parents: &mut Vec<Xform>,
         out: &mut Vec<AbcMesh>,
     ) -> Result<(), ExportError> {
         if depth > MAX_DEPTH {
@@ -888,13 +898,87 @@ impl<'a> Archive<'a> {
             let metadata = self.metadata(md, headers, &mut at, 2)?;
             let child_path = format!("{path}/{name}");
             let child = rest[index];
-            if metadata.contains("schema=AbcGeom_PolyMesh_v1") {
-                out.push(self.mesh(child, &child_path)?);
+            let xform = metadata.contains("schema=AbcGeom_Xform_v3");
+            if xform {
+                parents.push(self.xform(child, &child_path)?);
             }
-            self.meshes(child, &child_path, depth + 1, out)?;
+            if metadata.contains("schema=AbcGeom_PolyMesh_v1") {
+                let mut mesh = self.mesh(child, &child_path)?;
+                place(&mut mesh, parents);
+                out.push(mesh);
+            }
+            self.meshes(child, &child_path, depth + 1, parents, out)?;
+            if xform {
+                parents.pop();
+            }
             index += 1;
         }
         Ok(())
+    }
+
+    /// An `Xform`'s matrices at its samples' times, and whether it inherits its parent's.
+    fn xform(&self, object: u64, path: &str) -> Result<Xform, ExportError> {
+        let children = self.group(object)?;
+        let top = self.group(
+            *children
+                .first()
+                .ok_or_else(|| self.bad("an empty object"))?,
+        )?;
+        let top_headers = self.property_headers(&top)?;
+        let identity = Xform {
+            inherits: true,
+            samples: Vec::new(),
+        };
+        let Some(at) = top_headers.iter().position(|h| h.name == ".xform") else {
+            return Ok(identity);
+        };
+        let group = self.group(top[at])?;
+        let headers = self.property_headers(&group)?;
+        let find = |name: &str| headers.iter().position(|h| h.name == name && h.kind == 1);
+        let inherits = match find(".inherits") {
+            Some(i) => {
+                self.sample(&self.group(group[i])?, &headers[i], 0, 1)?
+                    .first()
+                    != Some(&0)
+            }
+            None => true,
+        };
+        let (Some(ops_at), Some(vals_at)) = (find(".ops"), find(".vals")) else {
+            // No values: the constant identity.
+            return Ok(Xform {
+                inherits,
+                ..identity
+            });
+        };
+        let ops = self.sample(&self.group(group[ops_at])?, &headers[ops_at], 0, 1)?;
+        let vh = &headers[vals_at];
+        if vh.pod != Pod::F64 as u32 {
+            return Err(self.bad(format!("{path}: `.vals` of another type than float64")));
+        }
+        let vals_group = self.group(group[vals_at])?;
+        let (per_cycle, stored) = self.time_sampling(vh.time_sampling, path)?;
+        let mut samples = Vec::new();
+        for i in 0..vh.samples.max(1) {
+            let b = self.sample(&vals_group, vh, i, 1)?;
+            let channels: Vec<f64> = b
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("eight bytes")))
+                .collect();
+            let m = xform_matrix(&ops, &channels).ok_or_else(|| {
+                self.bad(format!(
+                    "{path}: operations that need more channels than `.vals` has"
+                ))
+            })?;
+            samples.push((sample_time(per_cycle, &stored, i as usize), m));
+        }
+        Ok(Xform { inherits, samples })
+    }
+
+    fn time_sampling(&self, index: u32, path: &str) -> Result<(f64, Vec<f64>), ExportError> {
+        self.times
+            .get(index as usize)
+            .cloned()
+            .ok_or_else(|| self.bad(format!("{path}: time sampling {index} missing")))
     }
 
     fn mesh(&self, object: u64, path: &str) -> Result<AbcMesh, ExportError> {
@@ -963,22 +1047,9 @@ impl<'a> Archive<'a> {
                     .collect(),
             );
         }
-        let (per_cycle, stored) = self
-            .times
-            .get(p_header.time_sampling as usize)
-            .cloned()
-            .ok_or_else(|| {
-                self.bad(format!(
-                    "{path}: time sampling {} missing",
-                    p_header.time_sampling
-                ))
-            })?;
+        let (per_cycle, stored) = self.time_sampling(p_header.time_sampling, path)?;
         let times = (0..p_header.samples as usize)
-            .map(|i| {
-                // Uniform or cyclic: the stored times repeat every cycle.
-                let n = stored.len().max(1);
-                stored.get(i % n).copied().unwrap_or(0.0) + (i / n) as f64 * per_cycle
-            })
+            .map(|i| sample_time(per_cycle, &stored, i))
             .collect();
         Ok(AbcMesh {
             path: path.to_string(),
@@ -986,6 +1057,108 @@ impl<'a> Archive<'a> {
             times,
             samples,
         })
+    }
+}
+
+/// An `Xform`'s matrices (row vectors, as Alembic's: p' = p M) at its samples' times.
+struct Xform {
+    inherits: bool,
+    samples: Vec<(f64, [f64; 16])>,
+}
+
+impl Xform {
+    /// The matrix at time `t`: the sample nearest it (none: the identity).
+    fn at(&self, t: f64) -> Option<[f64; 16]> {
+        self.samples
+            .iter()
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .map(|s| s.1)
+    }
+}
+
+/// The time of sample `i` of a sampling with `stored` times a cycle of `per_cycle` s (uniform:
+/// one stored time; cyclic: several; acyclic: all of them, the cycle unused).
+fn sample_time(per_cycle: f64, stored: &[f64], i: usize) -> f64 {
+    let n = stored.len().max(1);
+    stored.get(i % n).copied().unwrap_or(0.0) + (i / n) as f64 * per_cycle
+}
+
+/// `a b` for 4 × 4 row-major matrices.
+fn multiply(a: &[f64; 16], b: &[f64; 16]) -> [f64; 16] {
+    let mut m = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            m[r * 4 + c] = (0..4).map(|k| a[r * 4 + k] * b[k * 4 + c]).sum();
+        }
+    }
+    m
+}
+
+const IDENTITY: [f64; 16] = [
+    1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1.,
+];
+
+/// An Alembic transform stack as one matrix: each operation (its type in the high nibble of
+/// its byte) takes its channels in turn, and the stack is m = op_n … op_1 (row vectors, so the
+/// last operation listed acts first); rotations in degrees. `None` when the channels run out.
+fn xform_matrix(ops: &[u8], channels: &[f64]) -> Option<[f64; 16]> {
+    let mut m = IDENTITY;
+    let mut at = 0;
+    for &op in ops {
+        let (kind, n) = match op >> 4 {
+            k @ (0 | 1) => (k, 3),
+            2 => (2, 4),
+            3 => (3, 16),
+            k @ 4..=6 => (k, 1),
+            _ => return None,
+        };
+        let c = channels.get(at..at + n)?;
+        at += n;
+        let rotation = |axis: [f64; 3], degrees: f64| {
+            let Some(axis) = nalgebra::Unit::try_new(nalgebra::Vector3::from(axis), 1e-12) else {
+                return IDENTITY;
+            };
+            let r = nalgebra::Rotation3::from_axis_angle(&axis, degrees.to_radians());
+            row_matrix(r.matrix(), [0.0; 3])
+        };
+        let op_matrix = match kind {
+            0 => [
+                c[0], 0., 0., 0., 0., c[1], 0., 0., 0., 0., c[2], 0., 0., 0., 0., 1.,
+            ],
+            1 => [
+                1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., c[0], c[1], c[2], 1.,
+            ],
+            2 => rotation([c[0], c[1], c[2]], c[3]),
+            3 => c.try_into().ok()?,
+            4 => rotation([1., 0., 0.], c[0]),
+            5 => rotation([0., 1., 0.], c[0]),
+            _ => rotation([0., 0., 1.], c[0]),
+        };
+        m = multiply(&op_matrix, &m);
+    }
+    Some(m)
+}
+
+/// Puts a mesh's points where its `Xform`s place them (the innermost first, up to one that
+/// does not inherit); points under identity transforms are left exactly as stored.
+fn place(mesh: &mut AbcMesh, parents: &[Xform]) {
+    for (t, points) in mesh.times.iter().zip(&mut mesh.samples) {
+        let mut m = IDENTITY;
+        for x in parents.iter().rev() {
+            if let Some(local) = x.at(*t) {
+                m = multiply(&m, &local);
+            }
+            if !x.inherits {
+                break;
+            }
+        }
+        if m == IDENTITY {
+            continue;
+        }
+        for p in points.iter_mut() {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            *p = [0, 1, 2].map(|c| (x * m[c] + y * m[4 + c] + z * m[8 + c] + m[12 + c]) as f32);
+        }
     }
 }
 
@@ -1078,7 +1251,7 @@ fn archive_meshes(mut archive: Archive) -> Result<Vec<AbcMesh>, ExportError> {
         archive.times.push((per_cycle, stored));
     }
     let mut out = Vec::new();
-    archive.meshes(root[2], "", 0, &mut out)?;
+    archive.meshes(root[2], "", 0, &mut Vec::new(), &mut out)?;
     Ok(out)
 }
 
@@ -1202,5 +1375,29 @@ mod tests {
         let m = read_meshes(&path).unwrap().remove(0);
         assert_eq!(m.samples, vec![frame(0), frame(1), frame(2)]);
         assert_eq!(m.faces, faces);
+    }
+
+    /// An archive the Alembic library wrote (`tests/data/xforms.py`): a triangle under two
+    /// nested `Xform`s of several operations, read in world space as the library composes
+    /// them (its numbers, printed by the script).
+    #[test]
+    fn meshes_come_out_placed_by_their_xforms_as_the_library_places_them() {
+        let bytes = include_bytes!("../tests/data/xforms.abc");
+        let meshes = parse_meshes(Path::new("xforms.abc"), bytes).unwrap();
+        assert_eq!(meshes.len(), 1);
+        assert_eq!(meshes[0].path, "/outer/inner/m");
+        let library = [
+            [0.799038, 4.79904, 1.93934],
+            [-0.933013, 3.06699, 3.35355],
+            [1.22672, 4.22672, 4.30779],
+        ];
+        for (p, q) in meshes[0].samples[0].iter().zip(library) {
+            for k in 0..3 {
+                assert!(
+                    (p[k] as f64 - q[k]).abs() < 1e-5,
+                    "{p:?} against the library's {q:?}"
+                );
+            }
+        }
     }
 }
