@@ -30,6 +30,27 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
             assert!((a[k] - b[k]).abs() < 1e-6, "{a:?} vs {b:?}");
         }
     }
+    let abc = caches::read(&out.join("tablecloth.abc"), 25.0).unwrap();
+    assert_eq!(
+        pc2, abc,
+        "the Alembic archive holds the same frames and times"
+    );
+    // The glTF's animation read as any glTF's (morph targets and their weights, sampled at
+    // 25 fps): the same frames.
+    let anim = weft_importers::gltf::read_animation(&out.join("tablecloth.glb"), &[], 25.0)
+        .unwrap()
+        .expect("an animated GLB");
+    assert_eq!(anim.frames.len(), pc2.frames.len());
+    for (a, b) in anim
+        .frames
+        .iter()
+        .flatten()
+        .zip(pc2.frames.iter().flatten())
+    {
+        for k in 0..3 {
+            assert!((a[k] - b[k] as f64).abs() < 1e-6, "{a:?} vs {b:?}");
+        }
+    }
     assert_eq!((pc2.vertices, pc2.frames.len()), (49, 5));
     assert_eq!(pc2.times, vec![0.0, 0.04, 0.08, 0.12, 0.16]);
     // The OBJ frames say the same, to the digits OBJ keeps.

@@ -162,3 +162,78 @@ fn a_cape_bake_killed_mid_way_resumes_to_bit_identical_caches() {
         );
     }
 }
+
+/// Blender's glTF of the same rig (`body.glb`: the mesh, its skin of two joints, their sampled
+/// animation), skinned by weft, is where Blender's own Alembic of the deformation has the body:
+/// within 0.1 mm at each of the 76 frames. And a collider animated by that glTF deforms.
+#[test]
+fn weft_skins_blenders_gltf_where_blender_deforms_the_body() {
+    let dir = cape_scene().parent().unwrap().to_path_buf();
+    let skinned = weft_importers::gltf::read_animation(&dir.join("body.glb"), &[], 25.0)
+        .unwrap()
+        .expect("the glTF is animated");
+    let blender = weft_exporters::abc::read_meshes(&dir.join("body.abc"))
+        .unwrap()
+        .remove(0);
+    assert_eq!(skinned.frames.len(), blender.samples.len());
+    // The glTF's vertices against the Alembic's, matched by where they are at frame 0.
+    let rest = &blender.samples[0];
+    let near = |p: &[f64; 3], q: &[f32; 3]| {
+        (0..3)
+            .map(|k| (p[k] - q[k] as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let map: Vec<usize> = skinned.frames[0]
+        .iter()
+        .map(|p| {
+            let (j, d) = rest
+                .iter()
+                .enumerate()
+                .map(|(j, q)| (j, near(p, q)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            assert!(
+                d < 1e-5,
+                "a glTF vertex {d} m from every Alembic vertex at rest"
+            );
+            j
+        })
+        .collect();
+    let mut worst = 0.0f64;
+    for (f, (frame, times)) in skinned.frames.iter().zip(&skinned.times).enumerate() {
+        assert!((times - blender.times[f]).abs() < 1e-6);
+        for (p, &j) in frame.iter().zip(&map) {
+            worst = worst.max(near(p, &blender.samples[f][j]));
+        }
+    }
+    eprintln!("weft skinning against Blender deformation: worst {worst:.2e} m");
+    assert!(
+        worst < 1e-4,
+        "weft skinning is {worst} m from Blender deformation"
+    );
+
+    let text = std::fs::read_to_string(cape_scene()).unwrap().replace(
+        "mesh = \"body.obj\"\nanimation = \"body.abc\"",
+        "mesh = \"body.glb\"\nanimation = \"body.glb\"",
+    );
+    let file = dir.join("scene-glb.toml");
+    let scene = Scene::parse(&file, &text).unwrap();
+    let mut s = scene.clone();
+    if let weft::scene::ShapeSpec::Mesh {
+        mesh, animation, ..
+    } = &mut s.colliders[0].shape
+    {
+        *mesh = dir.join(&*mesh);
+        *animation = animation.as_ref().map(|a| dir.join(a));
+    }
+    let body = s.colliders[0].build(25.0).unwrap();
+    assert!(body.deforms());
+    let frames = &body.animation().unwrap().frames;
+    let lift = frames[40]
+        .iter()
+        .zip(&frames[0])
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(lift > 0.2, "the body moved {lift} m by frame 40");
+}

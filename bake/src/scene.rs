@@ -251,10 +251,12 @@ pub enum ShapeSpec {
         mesh: PathBuf,
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         nodes: Vec<String>,
-        /// A vertex cache over the mesh's vertices in the file's order (PC2, MDD, Maya cache,
-        /// USD, GLB, Alembic; relative to the scene file) that deforms it: a character's body
-        /// baked by the package that animated it. Its vertices are interpolated between the
-        /// cache's samples at every substep; before the first and after the last, held.
+        /// What deforms the mesh: a vertex cache over its vertices in the file's order (PC2,
+        /// MDD, Maya cache, USD, Alembic; relative to the scene file), a character's body baked
+        /// by the package that animated it; or a glTF's own animation (the mesh's file itself:
+        /// skinned by its joints, morph targets, node transforms; sampled at the scene's fps).
+        /// Its vertices are interpolated between samples at every substep; before the first and
+        /// after the last, held.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         animation: Option<PathBuf>,
     },
@@ -478,7 +480,7 @@ impl ColliderSpec {
                     warnings.push(format!("collider `{name}`: {} is not a closed surface ({} open and {} non-manifold edges, {} piece(s)): it collides as a two-sided surface, with no inside to push a deep particle out of", path.display(), t.boundary_edges, t.non_manifold_edges, t.pieces));
                 }
                 if let Some(cache) = cache {
-                    animation = Some(vertex_animation(name, cache, &m, fps)?);
+                    animation = Some(vertex_animation(name, cache, nodes, &m, fps)?);
                 }
                 ColliderShape::Mesh {
                     vertices: m.mesh.positions,
@@ -527,10 +529,38 @@ impl ColliderSpec {
 fn vertex_animation(
     name: &str,
     cache: &Path,
+    nodes: &[String],
     mesh: &ImportedMesh,
     fps: f64,
 ) -> Result<weft_core::VertexAnimation> {
-    let c = crate::caches::read(cache, fps).with_context(|| format!("collider `{name}`"))?;
+    let ext = cache
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let c = if ext == "gltf" || ext == "glb" {
+        // The glTF's own animation (skinning, morph targets, node transforms), sampled at fps.
+        let a = weft_importers::gltf::read_animation(cache, nodes, fps)
+            .with_context(|| format!("collider `{name}`"))?
+            .with_context(|| {
+                format!("collider `{name}`: {} holds no animation", cache.display())
+            })?;
+        crate::caches::Cache {
+            vertices: a.frames.first().map_or(0, |f| f.len()),
+            times: a.times.iter().map(|&t| t as f32).collect(),
+            frames: a
+                .frames
+                .iter()
+                .map(|f| {
+                    f.iter()
+                        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+                        .collect()
+                })
+                .collect(),
+        }
+    } else {
+        crate::caches::read(cache, fps).with_context(|| format!("collider `{name}`"))?
+    };
     if c.vertices != mesh.file_to_sim.len() {
         bail!(
             "collider `{name}`: {} moves {} vertices, but its mesh has {} in its file: the cache was not made for this mesh",

@@ -460,6 +460,357 @@ fn check_accessors(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<(), Stri
     Ok(())
 }
 
+/// The vertices of a glTF's mesh nodes as its own animations move them: frames at `fps` from 0 s
+/// to the last key, in the importer's vertex order (the primitives of the mesh nodes named in
+/// `nodes`, all if empty). Each node's translation, rotation, scale and morph weights follow
+/// their channels (linear, step or cubic-spline keys; held outside them); morph targets are
+/// added to the positions, and a skinned mesh is linear-blend skinned by its joints
+/// (v' = Σ w_k J_k B_k v: the joint's world matrix J and inverse bind matrix B, weights
+/// normalised); an unskinned node goes through its world transform. `None` when the file has
+/// no animation.
+pub fn read_animation(
+    path: &Path,
+    nodes: &[String],
+    fps: f64,
+) -> Result<Option<VertexFrames>, ImportError> {
+    let fail = |message: String| ImportError::Gltf {
+        path: path.to_path_buf(),
+        message,
+    };
+    let (_, gltf, buffers) = open(path)?;
+    let doc = &gltf.document;
+    let data = |b: gltf::Buffer| Some(&buffers[b.index()][..]);
+    let mut channels = Vec::new();
+    for anim in doc.animations() {
+        for ch in anim.channels() {
+            let r = ch.reader(data);
+            let inputs: Vec<f32> = r
+                .read_inputs()
+                .ok_or_else(|| {
+                    fail(format!(
+                        "animation {}: a channel without key times",
+                        anim.index()
+                    ))
+                })?
+                .collect();
+            use gltf::animation::util::ReadOutputs as O;
+            let values: Vec<Vec<f32>> = match r.read_outputs() {
+                Some(O::Translations(t)) => t.map(|v| v.to_vec()).collect(),
+                Some(O::Scales(t)) => t.map(|v| v.to_vec()).collect(),
+                Some(O::Rotations(t)) => t.into_f32().map(|v| v.to_vec()).collect(),
+                Some(O::MorphTargetWeights(w)) => {
+                    let w: Vec<f32> = w.into_f32().collect();
+                    let per = match ch.sampler().interpolation() {
+                        gltf::animation::Interpolation::CubicSpline => 3 * inputs.len(),
+                        _ => inputs.len(),
+                    };
+                    let n = w.len().checked_div(per).unwrap_or(0);
+                    w.chunks(n.max(1)).map(|c| c.to_vec()).collect()
+                }
+                None => {
+                    return Err(fail(format!(
+                        "animation {}: a channel without values",
+                        anim.index()
+                    )))
+                }
+            };
+            let cubic = ch.sampler().interpolation() == gltf::animation::Interpolation::CubicSpline;
+            if inputs.is_empty() || values.len() != inputs.len() * if cubic { 3 } else { 1 } {
+                return Err(fail(format!(
+                    "animation {}: {} key times for {} values",
+                    anim.index(),
+                    inputs.len(),
+                    values.len()
+                )));
+            }
+            channels.push(Channel {
+                node: ch.target().node().index(),
+                property: ch.target().property(),
+                interpolation: ch.sampler().interpolation(),
+                inputs,
+                values,
+            });
+        }
+    }
+    if channels.is_empty() {
+        return Ok(None);
+    }
+    let end = channels
+        .iter()
+        .flat_map(|c| c.inputs.last().copied())
+        .fold(0.0f32, f32::max) as f64;
+    let count = (end * fps - 1e-9).ceil().max(0.0) as usize + 1;
+    // The mesh nodes read, as the importer reads them, with each primitive's positions, morph
+    // targets, joints and weights.
+    let selected: Vec<gltf::Node> = mesh_nodes(doc)
+        .into_iter()
+        .map(|(n, _)| n)
+        .filter(|n| {
+            nodes.is_empty()
+                || nodes.iter().any(|w| {
+                    n.name() == Some(w.as_str())
+                        || n.mesh().and_then(|m| m.name()) == Some(w.as_str())
+                })
+        })
+        .collect();
+    let mut parts = Vec::new();
+    for node in &selected {
+        let mesh = node.mesh().expect("mesh nodes have a mesh");
+        for prim in mesh.primitives() {
+            let r = prim.reader(data);
+            let positions: Vec<[f32; 3]> =
+                r.read_positions().map(|p| p.collect()).unwrap_or_default();
+            let targets: Vec<Vec<[f32; 3]>> = r
+                .read_morph_targets()
+                .map(|(p, _, _)| {
+                    p.map(|p| p.collect())
+                        .unwrap_or_else(|| vec![[0.0; 3]; positions.len()])
+                })
+                .collect();
+            let joints: Option<Vec<[u16; 4]>> = r.read_joints(0).map(|j| j.into_u16().collect());
+            let weights: Option<Vec<[f32; 4]>> = r.read_weights(0).map(|w| w.into_f32().collect());
+            if targets.iter().any(|t| t.len() != positions.len())
+                || joints.as_ref().is_some_and(|j| j.len() != positions.len())
+                || weights.as_ref().is_some_and(|w| w.len() != positions.len())
+            {
+                return Err(fail(format!(
+                    "{}: its morph targets, JOINTS_0 or WEIGHTS_0 do not match its POSITION count",
+                    primitive_name(&mesh, prim.index())
+                )));
+            }
+            parts.push((node.clone(), positions, targets, joints, weights));
+        }
+    }
+    let skins: Vec<Option<Skin>> = selected
+        .iter()
+        .map(|n| {
+            n.skin().map(|skin| {
+                let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
+                let ibm: Vec<Matrix4<f64>> = skin
+                    .reader(data)
+                    .read_inverse_bind_matrices()
+                    .map(|m| m.map(|m| Matrix4::from(m).cast::<f64>()).collect())
+                    .unwrap_or_else(|| vec![Matrix4::identity(); joints.len()]);
+                (joints, ibm)
+            })
+        })
+        .collect();
+    if let Some(bad) = skins.iter().flatten().find(|(j, b)| j.len() != b.len()) {
+        return Err(fail(format!(
+            "a skin of {} joints has {} inverse bind matrices",
+            bad.0.len(),
+            bad.1.len()
+        )));
+    }
+    let mut out = VertexFrames {
+        times: Vec::with_capacity(count),
+        frames: Vec::with_capacity(count),
+    };
+    for k in 0..count {
+        let t = (k as f64 / fps).min(end);
+        let (world, weights) = pose_at(doc, &channels, t as f32);
+        let mut frame = Vec::new();
+        for (node, positions, targets, joints, vertex_weights) in &parts {
+            let ni = selected
+                .iter()
+                .position(|n| n.index() == node.index())
+                .expect("selected");
+            let morph = &weights[node.index()];
+            let skin = skins[ni].as_ref().map(|(joints, ibm)| {
+                joints
+                    .iter()
+                    .zip(ibm)
+                    .map(|(&j, b)| world[j] * b)
+                    .collect::<Vec<Matrix4<f64>>>()
+            });
+            for (v, p) in positions.iter().enumerate() {
+                let mut q = nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                for (target, w) in targets.iter().zip(morph) {
+                    q += nalgebra::Vector3::new(
+                        target[v][0] as f64,
+                        target[v][1] as f64,
+                        target[v][2] as f64,
+                    ) * (*w as f64);
+                }
+                let q = Point3::from(q);
+                let placed = match (&skin, joints, vertex_weights) {
+                    (Some(m), Some(j), Some(w)) => {
+                        let total: f64 = w[v].iter().map(|&x| x as f64).sum();
+                        let mut acc = nalgebra::Vector3::zeros();
+                        for i in 0..4 {
+                            let ji = j[v][i] as usize;
+                            let Some(mj) = m.get(ji) else {
+                                return Err(fail(format!(
+                                    "a vertex weighted to joint {ji} of a skin of {}",
+                                    m.len()
+                                )));
+                            };
+                            acc +=
+                                mj.transform_point(&q).coords * (w[v][i] as f64 / total.max(1e-30));
+                        }
+                        Point3::from(acc)
+                    }
+                    _ => world[node.index()].transform_point(&q),
+                };
+                frame.push([placed.x, placed.y, placed.z]);
+            }
+        }
+        if let Some(v) = frame.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(fail(format!(
+                "its animation at {:.3} s puts vertex {v} at a coordinate that is not finite (a zero rotation or scale?)",
+                k as f64 / fps
+            )));
+        }
+        out.times.push(k as f64 / fps);
+        out.frames.push(frame);
+    }
+    Ok(Some(out))
+}
+
+/// A skin's joints (node indices) and their inverse bind matrices.
+type Skin = (Vec<usize>, Vec<Matrix4<f64>>);
+
+/// Frames of vertex positions at their times, s.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VertexFrames {
+    pub times: Vec<f64>,
+    pub frames: Vec<Vec<[f64; 3]>>,
+}
+
+/// One animation channel: a node's property, its key times and values (three a key for a
+/// cubic spline: in-tangent, value, out-tangent).
+struct Channel {
+    node: usize,
+    property: gltf::animation::Property,
+    interpolation: gltf::animation::Interpolation,
+    inputs: Vec<f32>,
+    values: Vec<Vec<f32>>,
+}
+
+impl Channel {
+    /// The channel's value at `t` (held before the first key and after the last).
+    fn at(&self, t: f32) -> Vec<f32> {
+        use gltf::animation::Interpolation as I;
+        let cubic = self.interpolation == I::CubicSpline;
+        let value = |k: usize| {
+            if cubic {
+                &self.values[3 * k + 1]
+            } else {
+                &self.values[k]
+            }
+        };
+        let after = self.inputs.partition_point(|&x| x <= t);
+        if after == 0 {
+            return value(0).clone();
+        }
+        if after == self.inputs.len() {
+            return value(after - 1).clone();
+        }
+        let (k, t0, t1) = (after - 1, self.inputs[after - 1], self.inputs[after]);
+        let dt = t1 - t0;
+        let s = if dt > 0.0 { (t - t0) / dt } else { 0.0 };
+        let rotation = self.property == gltf::animation::Property::Rotation;
+        let mut v: Vec<f32> = match self.interpolation {
+            I::Step => value(k).clone(),
+            I::Linear if rotation => {
+                let q = |v: &Vec<f32>| {
+                    nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+                        v[3], v[0], v[1], v[2],
+                    ))
+                };
+                let (a, b) = (q(value(k)), q(value(k + 1)));
+                let r = a.try_slerp(&b, s, 1e-6).unwrap_or(a);
+                vec![r.i, r.j, r.k, r.w]
+            }
+            I::Linear => value(k)
+                .iter()
+                .zip(value(k + 1))
+                .map(|(a, b)| a + (b - a) * s)
+                .collect(),
+            I::CubicSpline => {
+                // Hermite: p(s) = (2s³−3s²+1) v₀ + (s³−2s²+s) dt b₀ + (−2s³+3s²) v₁ + (s³−s²) dt a₁.
+                let (s2, s3) = (s * s, s * s * s);
+                let (out0, in1) = (&self.values[3 * k + 2], &self.values[3 * (k + 1)]);
+                (0..value(k).len())
+                    .map(|i| {
+                        (2.0 * s3 - 3.0 * s2 + 1.0) * value(k)[i]
+                            + (s3 - 2.0 * s2 + s) * dt * out0[i]
+                            + (-2.0 * s3 + 3.0 * s2) * value(k + 1)[i]
+                            + (s3 - s2) * dt * in1[i]
+                    })
+                    .collect()
+            }
+        };
+        if rotation {
+            let n = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-30);
+            v.iter_mut().for_each(|x| *x /= n);
+        }
+        v
+    }
+}
+
+/// Every node's world matrix, and every node's morph weights, at time `t`.
+fn pose_at(
+    doc: &gltf::Document,
+    channels: &[Channel],
+    t: f32,
+) -> (Vec<Matrix4<f64>>, Vec<Vec<f32>>) {
+    let n = doc.nodes().len();
+    let mut trs: Vec<([f32; 3], [f32; 4], [f32; 3])> = doc
+        .nodes()
+        .map(|node| node.transform().decomposed())
+        .collect();
+    let mut weights: Vec<Vec<f32>> = doc
+        .nodes()
+        .map(|node| {
+            node.weights()
+                .map(|w| w.to_vec())
+                .or_else(|| node.mesh().and_then(|m| m.weights().map(|w| w.to_vec())))
+                .unwrap_or_default()
+        })
+        .collect();
+    use gltf::animation::Property as P;
+    for c in channels {
+        let v = c.at(t);
+        let (tr, r, s) = &mut trs[c.node];
+        match c.property {
+            P::Translation if v.len() == 3 => *tr = [v[0], v[1], v[2]],
+            P::Rotation if v.len() == 4 => *r = [v[0], v[1], v[2], v[3]],
+            P::Scale if v.len() == 3 => *s = [v[0], v[1], v[2]],
+            P::MorphTargetWeights => weights[c.node] = v,
+            _ => {}
+        }
+    }
+    let local = |i: usize| {
+        let (t, r, s) = trs[i];
+        let q = nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+            r[3], r[0], r[1], r[2],
+        ));
+        nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(t[0], t[1], t[2]), q)
+            .to_homogeneous()
+            .cast::<f64>()
+            * Matrix4::new_nonuniform_scaling(
+                &nalgebra::Vector3::new(s[0], s[1], s[2]).cast::<f64>(),
+            )
+    };
+    let mut world = vec![Matrix4::identity(); n];
+    let mut stack: Vec<(gltf::Node, Matrix4<f64>)> = doc
+        .scenes()
+        .flat_map(|s| s.nodes())
+        .map(|node| (node, Matrix4::identity()))
+        .collect();
+    let mut seen = vec![false; n];
+    while let Some((node, parent)) = stack.pop() {
+        if std::mem::replace(&mut seen[node.index()], true) {
+            continue;
+        }
+        let w = parent * local(node.index());
+        world[node.index()] = w;
+        stack.extend(node.children().map(|c| (c, w)));
+    }
+    (world, weights)
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

@@ -1,12 +1,13 @@
 """Makes the cape scene's animated body in Blender (through PyPI's `bpy`) and its cape mesh.
 
-    python scenes/cape/make.py [OUT]      # writes OUT/body.obj, OUT/body.abc, OUT/cape.obj
+    python scenes/cape/make.py [OUT]      # writes OUT/body.obj, body.abc, body.glb, cape.obj
 
 The body is a plain mannequin (legs, hips, a torso, shoulders, a head; one closed mesh of
 primitives), skinned to two bones: the hips walk it 1 m forward over 3 s with a small bob, and
 the chest twists ±50° against them, so the torso and shoulders deform (the collider is not a
-rigid shape). Blender's own exporters write the rest mesh (OBJ, Y-up) and the deforming mesh at
-every frame of 25 fps from frame 0 at 0 s (Alembic, Blender's Y-up conversion on its Xform). The cape is a 0.56 ×
+rigid shape). Blender's own exporters write the rest mesh (OBJ, Y-up), the deforming mesh at
+every frame of 25 fps from frame 0 at 0 s (Alembic, Blender's Y-up conversion on its Xform), and
+the mesh with its skin and the bones' animation (a skinned glTF, GLB). The cape is a 0.56 ×
 0.85 m sheet over the shoulders and down the back, its top row of faces the group `collar`.
 
 The files in this folder were made with it (Blender 5.0.1) and are CC0, as the script is.
@@ -91,6 +92,13 @@ bpy.ops.wm.obj_export(filepath=f"{out}/body.obj", export_selected_objects=True,
                       export_materials=False, forward_axis="NEGATIVE_Z", up_axis="Y")
 bpy.ops.wm.alembic_export(filepath=f"{out}/body.abc", start=0, end=75, selected=True,
                           uvs=False, normals=False, face_sets=False, as_background_job=False)
+# The same body as a skinned glTF (the mesh, the two joints and their sampled animation), which
+# weft skins itself.
+rig.select_set(True)
+bpy.ops.export_scene.gltf(filepath=f"{out}/body.glb", export_format="GLB", use_selection=True,
+                          export_animations=True, export_skins=True, export_yup=True,
+                          export_normals=False, export_texcoords=False, export_materials="NONE",
+                          export_frame_range=True)
 
 # The cape, in weft's frame (Y-up, the body facing +Z), its rows 3.5 cm apart along a profile
 # in (z, y): over the shoulders 2 cm off them (an arc about their axis), then clear of the
@@ -123,4 +131,4 @@ with open(f"{out}/cape.obj", "w") as f:
         for c in range(cols):
             a = r * (cols + 1) + c + 1
             f.write(f"f {a} {a + cols + 1} {a + cols + 2} {a + 1}\n")
-print(f"wrote {out}/body.obj, {out}/body.abc and {out}/cape.obj")
+print(f"wrote {out}/body.obj, body.abc, body.glb and cape.obj")
