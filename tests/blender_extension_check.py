@@ -351,7 +351,33 @@ waving = bpy.context.active_object
 plain = addon_exchange.deforms(waving)
 waving.modifiers.new("Wave", "WAVE")
 check(not plain and addon_exchange.deforms(waving),
-      "a collider with a deforming modifier is recognised (the bake warns: rigid at its first shape)")
+      "a collider with a deforming modifier is recognised")
+
+print("a deforming collider lifts a cloth")
+clear_objects()
+scene.frame_start, scene.frame_end = 1, 30
+bpy.ops.mesh.primitive_cube_add(size=0.6, location=(0.0, 0.0, 0.3))
+riser = bpy.context.active_object
+riser.shape_key_add(name="Basis")
+up = riser.shape_key_add(name="Up")
+for v in up.data:
+    if v.co.z > 0:
+        v.co.z += 0.5 / riser.scale.z
+up.value = 0.0
+up.keyframe_insert("value", frame=1)
+up.value = 1.0
+up.keyframe_insert("value", frame=20)
+riser.weft.role = "COLLIDER"
+sheet = grid("Sheet", 12, 0.5, (0.0, 0.0, 0.65))
+sheet.weft.role = "CLOTH"
+result, _ = bake()
+check(result == {"FINISHED"}, "a cloth on a deforming collider bakes")
+toml = open(os.path.join(bpy.path.abspath(scene.weft.cache_dir), "scene.toml")).read()
+check('animation = "Cube.pc2"' in toml, "the deforming collider goes to weft as a vertex cache")
+scene.frame_set(scene.frame_end)
+got = world_points(sheet)
+middle = got[np.argmin(np.hypot(got[:, 0], got[:, 1]))]
+check(middle[2] > 1.05, f"the cloth rides up on the rising top (its middle at {middle[2]:.3f} m; the top rose from 0.6 to 1.1)")
 
 print(f"Blender {bpy.app.version_string}: {len(failures)} failed")
 sys.exit(1 if failures else 0)

@@ -10,7 +10,9 @@ coordinates, so a cloth whose object has a transform gets its cache turned into 
 Cloth meshes are written from the object's own mesh data (not the evaluated one), vertex for
 vertex in Blender's order: the cache then lands on the same vertices, the modifiers below the
 cache act on it as before, and UV seams (which Blender keeps per face corner) split nothing.
-Colliders are written as the viewer sees them (modifiers applied).
+Colliders are written as the viewer sees them (modifiers applied). One whose shape changes
+(an armature, shape keys, a deforming modifier) is written as its evaluated mesh at every frame
+of the range, in world space, as a PC2 vertex cache that deforms it in weft (`animation`).
 """
 import math
 import os
@@ -185,6 +187,39 @@ def deforms(obj):
             or (keys is not None and keys.animation_data is not None))
 
 
+def deforming_collider_spec(context, obj, name, s, frames, directory):
+    """A deforming collider: its evaluated mesh in weft's world frame at the first frame as the
+    OBJ, and at every frame as `NAME.pc2`, which weft plays as its `animation` (frame k of the
+    range at k / fps s)."""
+    scene = context.scene
+    points, polygons = [], None
+    for f in frames:
+        scene.frame_set(f)
+        evaluated = obj.evaluated_get(context.evaluated_depsgraph_get())
+        mesh = evaluated.to_mesh()
+        try:
+            if polygons is None:
+                if len(mesh.polygons) == 0:
+                    raise ExportError(f"collider `{obj.name}` has no faces")
+                polygons = [tuple(p.vertices) for p in mesh.polygons]
+            elif len(mesh.vertices) != len(points[0]):
+                raise ExportError(
+                    f"collider `{obj.name}` has {len(mesh.vertices)} vertices at frame {f} and "
+                    f"{len(points[0])} at the first: weft deforms a mesh that keeps its vertices")
+            points.append(points_to_weft(mesh_points(mesh), obj.matrix_world, s))
+        finally:
+            evaluated.to_mesh_clear()
+    scene.frame_set(frames[0])
+    write_obj(os.path.join(directory, f"{name}.obj"), points[0], polygons, f"collider {obj.name}")
+    write_pc2(os.path.join(directory, f"{name}.pc2"), np.array(points))
+    w = obj.weft
+    spec = {"name": name, "shape": "mesh", "mesh": f"{name}.obj", "animation": f"{name}.pc2"}
+    if w.use_friction:
+        spec["friction"] = w.friction
+    spec["thickness"] = w.collider_thickness * s
+    return spec
+
+
 def collider_spec(obj, name, s, matrices, fps, depsgraph, directory):
     w = obj.weft
     first = matrices[0]
@@ -239,8 +274,7 @@ def write_scene(context, directory):
     if end <= start:
         raise ExportError(f"the frame range {start}–{end} holds no frame to bake")
     fps = frame_rate(scene)
-    warnings = [f"collider `{o.name}` deforms (modifiers or shape keys): weft moves it as a rigid "
-                "shape, as it is at the first frame" for o in colliders if deforms(o)]
+    warnings = []
     os.makedirs(directory, exist_ok=True)
     taken = set()
     # Frame 0 of the bake (the rest pose) is the first frame of the range.
@@ -262,6 +296,8 @@ def write_scene(context, directory):
         scene.frame_set(start)
         depsgraph = context.evaluated_depsgraph_get()
         collider_specs = [
+            deforming_collider_spec(context, o, file_name(o.name, taken), s, range(start, end + 1), directory)
+            if deforms(o) else
             collider_spec(o, file_name(o.name, taken), s, samples[o.name], fps, depsgraph, directory)
             for o in colliders
         ]
