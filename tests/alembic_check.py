@@ -7,6 +7,8 @@
   bounds of those points;
 - the faces of the rest OBJ, each wound the other way (Alembic's clockwise order), and, where the
   OBJ has texture coordinates, a face-varying indexed `uv` equal to them corner by corner;
+- where the input had normals, `N` at every sample: each vertex's unit normal, along the
+  area-weighted normals of its faces;
 - with bodies.json beside it, an Xform per rigid body whose matrix at every sample carries the
   body's translation and rotation.
 
@@ -78,6 +80,32 @@ for s in range(samples):
         column = cache[s * vertices * 3 + k:(s + 1) * vertices * 3:3]
         lo, hi = getattr(box.min(), axis), getattr(box.max(), axis)
         require((lo, hi) == (min(column), max(column)), f"sample {s}: .selfBnds {axis} {lo}..{hi}")
+
+# Normals, where the input had them: unit vectors along the area-weighted normals of the
+# faces around each vertex (counter-clockwise in weft's order, outward), at every sample.
+normals = schema.getNormalsParam()
+if normals.valid():
+    require(normals.getScope() == GeometryScope.kVertexScope, "vertex normals")
+    for s in range(samples):
+        n = normals.getExpandedValue(s).getVals()
+        require(len(n) == vertices, f"sample {s}: {len(n)} normals for {vertices} vertices")
+        p = cache[s * vertices * 3:(s + 1) * vertices * 3]
+        acc = [[0.0, 0.0, 0.0] for _ in range(vertices)]
+        for f in faces:
+            for k in range(1, len(f) - 1):
+                a, b, c = (p[3 * f[0]:3 * f[0] + 3], p[3 * f[k]:3 * f[k] + 3], p[3 * f[k + 1]:3 * f[k + 1] + 3])
+                u = [b[i] - a[i] for i in range(3)]
+                w = [c[i] - a[i] for i in range(3)]
+                cross = [u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]]
+                for v in (f[0], f[k], f[k + 1]):
+                    acc[v] = [acc[v][i] + cross[i] for i in range(3)]
+        for v in range(vertices):
+            length = math.sqrt(n[v].x ** 2 + n[v].y ** 2 + n[v].z ** 2)
+            norm = math.sqrt(sum(x * x for x in acc[v])) or 1.0
+            along = (n[v].x * acc[v][0] + n[v].y * acc[v][1] + n[v].z * acc[v][2]) / norm
+            require(abs(length - 1.0) < 1e-5 and along > 0.999,
+                    f"sample {s} vertex {v}: N {n[v]} is not the unit normal of its faces ({along})")
+    print(f"  N: {samples} samples of unit vertex normals along their faces'")
 
 counts = list(schema.getFaceCountsProperty().getValue(0))
 indices = list(schema.getFaceIndicesProperty().getValue(0))

@@ -1,7 +1,8 @@
 //! Alembic (`NAME.abc`), in the Ogawa layout every current reader takes (Maya, Houdini, Blender,
 //! Cinema 4D, Unreal, Marvelous Designer): one `PolyMesh` per cloth with its topology, its
-//! face-varying `uv` (indexed) when the input OBJ has texture coordinates, and `P` and
-//! `.selfBnds` sampled at every frame on a uniform time sampling at the bake's fps; each rigid
+//! face-varying `uv` (indexed) when the input OBJ has texture coordinates, `P` and `.selfBnds`
+//! sampled at every frame, and, where the input had normals, vertex normals `N` recomputed at
+//! every frame (area-weighted, shared by the copies along a seam) on a uniform time sampling at the bake's fps; each rigid
 //! body an `Xform` with an animated matrix. Frames go to the file as they come (nothing is held
 //! but the offsets of what was written); `finish` writes the hierarchy and renames the file into
 //! place.
@@ -402,6 +403,9 @@ pub struct AbcWriter {
     faces: Vec<Node>,
     points: Property,
     bounds: Property,
+    /// Per-frame vertex normals `N`, where the input had normals: the property, the rest
+    /// mesh's faces and the weld map (copies along a seam share a normal).
+    normals: Option<(Property, Vec<Vec<u32>>, Option<Vec<u32>>)>,
     placed: Vec<[f32; 3]>,
     bytes: Vec<u8>,
 }
@@ -457,6 +461,10 @@ impl AbcWriter {
                 children: vec![Node::Leaf(vals), Node::Leaf(indices)],
             });
         }
+        let had_normals = header.obj.is_some_and(|l| l.normals)
+            || header
+                .gltf
+                .is_some_and(|g| g.parts.iter().any(|p| p.normals.is_some()));
         Ok(AbcWriter {
             ogawa,
             name: crate::usd::prim_name(header.name),
@@ -467,6 +475,19 @@ impl AbcWriter {
             faces: face_props,
             points: Property::new("P", true, Pod::F32, 3, "geoScope=vtx;interpretation=point"),
             bounds: Property::new(".selfBnds", false, Pod::F64, 6, "interpretation=box"),
+            normals: had_normals.then(|| {
+                (
+                    Property::new(
+                        "N",
+                        true,
+                        Pod::F32,
+                        3,
+                        "arrayExtent=1;geoScope=vtx;interpretation=normal;isGeomParam=true;podExtent=3;podName=float32_t",
+                    ),
+                    faces.to_vec(),
+                    header.weld.map(|w| w.to_vec()),
+                )
+            }),
             placed: Vec::new(),
             bytes: Vec::new(),
         })
@@ -514,6 +535,10 @@ impl CacheWriter for AbcWriter {
             }
         }
         self.points.store(&mut self.ogawa, &self.bytes)?;
+        if let Some((n, faces, weld)) = &mut self.normals {
+            let normals = crate::obj::welded_vertex_normals(placed, faces, weld.as_deref());
+            n.store(&mut self.ogawa, &f32_bytes(normals.into_iter().flatten()))?;
+        }
         self.bounds
             .store(&mut self.ogawa, &f64_bytes(lo.into_iter().chain(hi)))?;
         Ok(())
@@ -531,6 +556,7 @@ impl CacheWriter for AbcWriter {
             faces,
             mut points,
             mut bounds,
+            normals,
             ..
         } = *self;
         let samples = points.samples;
@@ -561,6 +587,10 @@ impl CacheWriter for AbcWriter {
         points.constant = samples <= 1;
         bounds.constant = samples <= 1;
         let mut geom = vec![Node::Leaf(bounds), Node::Leaf(points)];
+        if let Some((mut n, _, _)) = normals {
+            n.constant = samples <= 1;
+            geom.push(Node::Leaf(n));
+        }
         geom.extend(faces.into_iter().map(held));
         let mut top = vec![Object {
             name,
