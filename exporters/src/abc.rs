@@ -391,6 +391,10 @@ fn u32_bytes(values: impl IntoIterator<Item = u32>) -> Vec<u8> {
     values.into_iter().flat_map(u32::to_le_bytes).collect()
 }
 
+/// Per-frame vertex normals `N`, where the input had normals: the property, the rest mesh's
+/// faces and the weld map (copies along a seam share a normal).
+type Normals = (Property, Vec<Vec<u32>>, Option<Vec<u32>>);
+
 pub struct AbcWriter {
     ogawa: Ogawa,
     name: String,
@@ -403,9 +407,7 @@ pub struct AbcWriter {
     faces: Vec<Node>,
     points: Property,
     bounds: Property,
-    /// Per-frame vertex normals `N`, where the input had normals: the property, the rest
-    /// mesh's faces and the weld map (copies along a seam share a normal).
-    normals: Option<(Property, Vec<Vec<u32>>, Option<Vec<u32>>)>,
+    normals: Option<Normals>,
     placed: Vec<[f32; 3]>,
     bytes: Vec<u8>,
 }
