@@ -379,5 +379,31 @@ got = world_points(sheet)
 middle = got[np.argmin(np.hypot(got[:, 0], got[:, 1]))]
 check(middle[2] > 1.05, f"the cloth rides up on the rising top (its middle at {middle[2]:.3f} m; the top rose from 0.6 to 1.1)")
 
+print("a cloth pinned to a moving collider follows it")
+clear_objects()
+scene.frame_start, scene.frame_end = 1, 25
+bpy.ops.mesh.primitive_cube_add(size=0.4, location=(0.0, 0.0, 1.0))
+carrier = bpy.context.active_object
+carrier.keyframe_insert("location", frame=1)
+carrier.location = (0.5, 0.0, 1.2)
+carrier.keyframe_insert("location", frame=21)
+carrier.weft.role = "COLLIDER"
+# A strip hanging 2 mm in front of the cube's −Y face, its top row pinned to the cube.
+strip = grid("Strip", 8, 0.3, (0.0, -0.202, 0.95), rotation=(1.5707963267948966, 0.0, 0.0))
+chosen = pin_group(strip, lambda p: p[2] > 1.099)
+strip.weft.role = "CLOTH"
+strip.weft.pin_group = "pin"
+strip.weft.pin_to = carrier
+before = world_points(strip, evaluated=False)[chosen]
+result, _ = bake()
+check(result == {"FINISHED"}, "a cloth pinned to a collider bakes")
+toml = open(os.path.join(bpy.path.abspath(scene.weft.cache_dir), "scene.toml")).read()
+check('attach = [{ collider = "Cube"' in toml, "the pins go to weft as held on the collider")
+scene.frame_set(scene.frame_end)
+after = world_points(strip)[chosen]
+moved = after - before
+worst = float(np.abs(moved - np.array([0.5, 0.0, 0.2])).max())
+check(worst < 1e-4, f"the pinned vertices moved with the cube (0.5, 0, 0.2) m, within {worst:.1e} m")
+
 print(f"Blender {bpy.app.version_string}: {len(failures)} failed")
 sys.exit(1 if failures else 0)

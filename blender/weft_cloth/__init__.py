@@ -96,6 +96,9 @@ def _object_settings():
         "preset": StringProperty(name="Preset", default="cotton", search=preset_search,
                                  description="weft's fabric preset (weft presets list)"),
         "pin_group": StringProperty(name="Pin Group", description="Vertices of this group (weight > 0) are held where they are"),
+        "pin_to": PointerProperty(
+            type=bpy.types.Object, name="Pin To", poll=lambda _self, o: o.type == "MESH" and o.weft.role == "COLLIDER",
+            description="Hold the pinned vertices on this collider's surface as it moves and deforms (a collar on shoulders, a waistband on hips); empty: held where they are"),
         "edge_length": FloatProperty(
             name="Edge Length", default=0.0, min=0.0, unit="LENGTH", precision=4,
             description="Simulate on the mesh split until its edges are no longer than this (0: the mesh as it is); the cache keeps the mesh's own vertices"),
@@ -368,6 +371,9 @@ class PHYSICS_PT_weft(bpy.types.Panel):
         if w.role == "CLOTH":
             layout.prop(w, "preset")
             layout.prop_search(w, "pin_group", obj, "vertex_groups")
+            row = layout.row()
+            row.active = bool(w.pin_group)
+            row.prop(w, "pin_to")
             layout.prop(w, "edge_length")
             layout.prop(w, "self_collision")
             box = layout.box()

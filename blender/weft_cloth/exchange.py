@@ -128,7 +128,7 @@ def cloths_and_colliders(scene):
     return cloths, colliders
 
 
-def cloth_spec(obj, name, s):
+def cloth_spec(obj, name, s, collider_names):
     w = obj.weft
     mesh = obj.data
     if len(mesh.polygons) == 0:
@@ -141,7 +141,13 @@ def cloth_spec(obj, name, s):
             raise ExportError(f"cloth `{obj.name}`: no vertex group `{w.pin_group}` to pin")
         k = group.index
         pins = [v.index for v in mesh.vertices if any(g.group == k and g.weight > 0.0 for g in v.groups)]
-    spec["pin"] = pins
+    if w.pin_to is not None and pins:
+        if w.pin_to.weft.role != "COLLIDER" or w.pin_to.name not in collider_names:
+            raise ExportError(f"cloth `{obj.name}` is pinned to `{w.pin_to.name}`, which is not a weft collider in this scene")
+        spec["pin"] = []
+        spec["attach"] = [{"collider": collider_names[w.pin_to.name], "pin": pins}]
+    else:
+        spec["pin"] = pins
     if w.edge_length > 0.0:
         spec["edge_length"] = w.edge_length * s
     if w.self_collision:
@@ -277,6 +283,8 @@ def write_scene(context, directory):
     warnings = []
     os.makedirs(directory, exist_ok=True)
     taken = set()
+    # Colliders' names first: a cloth pinned to one names it.
+    collider_names = {o.name: file_name(o.name, taken) for o in colliders}
     # Frame 0 of the bake (the rest pose) is the first frame of the range.
     current = scene.frame_current, scene.frame_subframe
     scene.frame_set(start)
@@ -286,7 +294,7 @@ def write_scene(context, directory):
         cloth_specs = []
         for obj in cloths:
             name = file_name(obj.name, taken)
-            spec = cloth_spec(obj, name, s)
+            spec = cloth_spec(obj, name, s, collider_names)
             points = points_to_weft(mesh_points(obj.data), obj.matrix_world, s)
             write_obj(os.path.join(directory, f"{name}.obj"), points,
                       [tuple(p.vertices) for p in obj.data.polygons], f"cloth {obj.name}")
@@ -296,9 +304,9 @@ def write_scene(context, directory):
         scene.frame_set(start)
         depsgraph = context.evaluated_depsgraph_get()
         collider_specs = [
-            deforming_collider_spec(context, o, file_name(o.name, taken), s, range(start, end + 1), directory)
+            deforming_collider_spec(context, o, collider_names[o.name], s, range(start, end + 1), directory)
             if deforms(o) else
-            collider_spec(o, file_name(o.name, taken), s, samples[o.name], fps, depsgraph, directory)
+            collider_spec(o, collider_names[o.name], s, samples[o.name], fps, depsgraph, directory)
             for o in colliders
         ]
     finally:
