@@ -164,6 +164,8 @@ pub struct Collider {
     aabb: Aabb,
     linear_velocity: Vec3,
     angular_velocity: Vec3,
+    /// The step of the last `move_to`, s.
+    last_step: f64,
     deformation: Option<Box<Deformation>>,
 }
 
@@ -218,6 +220,7 @@ impl Collider {
             aabb,
             linear_velocity: Vec3::zeros(),
             angular_velocity: Vec3::zeros(),
+            last_step: 0.0,
             deformation: None,
         }
     }
@@ -283,6 +286,45 @@ impl Collider {
             .previous_parry
             .compute_aabb(&self.pose)
             .merged(&self.parry.compute_aabb(&self.pose));
+    }
+
+    /// A moving mesh's edges in world coordinates at the step's start and now (each edge
+    /// once); `None` for other shapes and for a mesh that stands still.
+    fn moving_edges(&self) -> Option<Vec<([Vec3; 2], [Vec3; 2])>> {
+        let triangles = self.triangles()?;
+        if !self.moves() {
+            return None;
+        }
+        let (start, now) = (self.mesh_vertices(true)?, self.mesh_vertices(false)?);
+        let place = |local: &Vec3, start: bool| {
+            if start && self.previous_pose != self.pose {
+                from_parry(self.previous_pose.transform_point(to_parry(local)))
+            } else {
+                self.translation + UnitQuaternion::from_scaled_axis(self.rotation) * local
+            }
+        };
+        let mut seen = std::collections::HashSet::new();
+        let mut out = Vec::new();
+        for t in triangles {
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                if seen.insert((a.min(b), a.max(b))) {
+                    let (a, b) = (a as usize, b as usize);
+                    out.push((
+                        [place(&start[a], true), place(&start[b], true)],
+                        [place(&now[a], false), place(&now[b], false)],
+                    ));
+                }
+            }
+        }
+        Some(out)
+    }
+
+    /// The length of the step the collider last moved over, s (0 before it moved).
+    fn step_time(&self) -> f64 {
+        match &self.deformation {
+            Some(d) => d.times.1 - d.times.0,
+            None => self.last_step,
+        }
     }
 
     /// The animation a deforming mesh follows.
@@ -372,6 +414,7 @@ impl Collider {
         let q1 = UnitQuaternion::from_scaled_axis(rotation);
         self.linear_velocity = (translation - self.translation) / h;
         self.angular_velocity = (q1 * q0.inverse()).scaled_axis() / h;
+        self.last_step = h;
         self.previous_pose = self.pose;
         self.translation = translation;
         self.rotation = rotation;
@@ -682,6 +725,175 @@ pub fn resolve_contacts(
         }
     }
     contacts
+}
+
+/// Edge–edge impacts of a substep between the cloth's edges and the edges of moving mesh
+/// colliders (a limb thinner than the cloth's triangles passes between its vertices, where
+/// `resolve_contacts` sees nothing). Both edges move linearly over the substep; they meet where
+/// their four points are coplanar and the segments cross (the cubic of Provot 1997, solved as
+/// in Bridson, Fedkiw & Anderson 2002). At the first such time the cloth edge's side of the
+/// collider edge is known, and the cloth edge's ends are pushed along the pair's normal until
+/// its crossing point ends `gap` on that side (weighted by the crossing's position, pinned ends
+/// held), their velocity into the collider's edge removed. Returns the number of impacts.
+pub fn resolve_edge_impacts(
+    colliders: &[Collider],
+    edges: (&[u32], &[u32]),
+    previous: &[Vec3],
+    positions: &mut [Vec3],
+    velocities: &mut [Vec3],
+    pinned: &[bool],
+    cloth_thickness: f64,
+) -> usize {
+    let mut impacts = 0;
+    let (lo, hi) = bounds(previous.iter().chain(positions.iter()));
+    for c in colliders.iter().filter(|c| c.moves()) {
+        let gap = cloth_thickness + c.thickness;
+        let Some(moving) = c.moving_edges() else {
+            continue;
+        };
+        if !c.may_reach(&lo, &hi, gap) {
+            continue;
+        }
+        // Broad phase: the collider's swept edge boxes, sorted by their low x.
+        let mut boxes: Vec<(Vec3, Vec3, usize)> = moving
+            .iter()
+            .enumerate()
+            .map(|(k, (s, e))| {
+                let (l, h) = bounds([s[0], s[1], e[0], e[1]].iter());
+                (l.add_scalar(-gap), h.add_scalar(gap), k)
+            })
+            .collect();
+        boxes.sort_by(|a, b| a.0.x.total_cmp(&b.0.x));
+        let widest = boxes.iter().map(|b| b.1.x - b.0.x).fold(0.0, f64::max);
+        for (&i, &j) in edges.0.iter().zip(edges.1) {
+            let (i, j) = (i as usize, j as usize);
+            if pinned[i] && pinned[j] {
+                continue;
+            }
+            let (l, h) = bounds([previous[i], previous[j], positions[i], positions[j]].iter());
+            let first = boxes.partition_point(|b| b.0.x < l.x - widest);
+            for b in &boxes[first..] {
+                if b.0.x > h.x {
+                    break;
+                }
+                if (0..3).any(|k| b.0[k] > h[k] || b.1[k] < l[k]) {
+                    continue;
+                }
+                let (s, e) = &moving[b.2];
+                let cloth = ([previous[i], previous[j]], [positions[i], positions[j]]);
+                let Some((u, w, n)) = edge_impact(&cloth, &(*s, *e)) else {
+                    continue;
+                };
+                // Where the crossing points are at the end, and how far short of `gap`.
+                let p = positions[i].lerp(&positions[j], u);
+                let q = e[0].lerp(&e[1], w);
+                let short = gap - (p - q).dot(&n);
+                if short <= 0.0 {
+                    continue;
+                }
+                let weights = [
+                    if pinned[i] { 0.0 } else { 1.0 - u },
+                    if pinned[j] { 0.0 } else { u },
+                ];
+                let norm = weights[0] * weights[0] + weights[1] * weights[1];
+                if norm <= 1e-12 {
+                    continue;
+                }
+                // The collider edge's velocity at the crossing.
+                let vq = ((e[0] - s[0]).lerp(&(e[1] - s[1]), w)) / c.step_time().max(1e-12);
+                for (k, &wk) in [i, j].iter().zip(&weights) {
+                    if wk == 0.0 {
+                        continue;
+                    }
+                    positions[*k] += n * (short * wk / norm);
+                    let un = (velocities[*k] - vq).dot(&n);
+                    if un < 0.0 {
+                        velocities[*k] -= n * un;
+                    }
+                }
+                impacts += 1;
+            }
+        }
+    }
+    impacts
+}
+
+/// Where two edges moving linearly over a step first cross: the parameters of the crossing
+/// along each (u on `a`, w on `b`) and the unit normal of the pair pointing from `b` to `a`'s
+/// side at the step's start. `a` and `b` are (start ends, end ends).
+fn edge_impact(a: &([Vec3; 2], [Vec3; 2]), b: &([Vec3; 2], [Vec3; 2])) -> Option<(f64, f64, Vec3)> {
+    let at = |e: &([Vec3; 2], [Vec3; 2]), k: usize, t: f64| e.0[k].lerp(&e.1[k], t);
+    // f(t) = (a1 − a0) × (b0 − a0) · (b1 − a0): zero when the four points are coplanar.
+    let f = |t: f64| {
+        let (p, q, r, s) = (at(a, 0, t), at(a, 1, t), at(b, 0, t), at(b, 1, t));
+        (q - p).cross(&(r - p)).dot(&(s - p))
+    };
+    // The cubic's roots in [0, 1], bracketed on a fine enough grid and bisected.
+    const PIECES: usize = 8;
+    let mut t0 = 0.0;
+    let mut f0 = f(0.0);
+    for k in 1..=PIECES {
+        let t1 = k as f64 / PIECES as f64;
+        let f1 = f(t1);
+        if f0 == 0.0 || f0.signum() != f1.signum() {
+            let (mut lo, mut hi, mut flo) = (t0, t1, f0);
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                let fm = f(mid);
+                if flo == 0.0 || flo.signum() != fm.signum() {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                    flo = fm;
+                }
+            }
+            let t = 0.5 * (lo + hi);
+            let (p, q, r, s) = (at(a, 0, t), at(a, 1, t), at(b, 0, t), at(b, 1, t));
+            let (u, w) = closest_on_segments(&p, &q, &r, &s);
+            let gap = (p.lerp(&q, u) - r.lerp(&s, w)).norm();
+            let scale = (q - p).norm().max((s - r).norm());
+            if gap <= 1e-6 * scale.max(1e-3) && u > 0.0 && u < 1.0 && w > 0.0 && w < 1.0 {
+                // The side: from b's crossing point to a's, at the start.
+                let n = (q - p).cross(&(s - r)).try_normalize(1e-12)?;
+                let side =
+                    at(a, 0, 0.0).lerp(&at(a, 1, 0.0), u) - at(b, 0, 0.0).lerp(&at(b, 1, 0.0), w);
+                return Some((u, w, if side.dot(&n) < 0.0 { -n } else { n }));
+            }
+        }
+        t0 = t1;
+        f0 = f1;
+    }
+    None
+}
+
+/// The parameters of the closest points of segments `p q` and `r s`, each in [0, 1].
+fn closest_on_segments(p: &Vec3, q: &Vec3, r: &Vec3, s: &Vec3) -> (f64, f64) {
+    let (d1, d2, e) = (q - p, s - r, p - r);
+    let (a, b, c, d, f) = (
+        d1.dot(&d1),
+        d1.dot(&d2),
+        d2.dot(&d2),
+        d1.dot(&e),
+        d2.dot(&e),
+    );
+    let det = a * c - b * b;
+    let mut u = if det > 1e-20 {
+        ((b * f - c * d) / det).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mut w = if c > 1e-20 {
+        ((b * u + f) / c).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    if a > 1e-20 {
+        u = ((b * w - d) / a).clamp(0.0, 1.0);
+    }
+    if c > 1e-20 {
+        w = ((b * u + f) / c).clamp(0.0, 1.0);
+    }
+    (u, w)
 }
 
 /// The bounding box of some points.

@@ -208,3 +208,49 @@ fn cloth_bound_to_a_surface_follows_it() {
         "the strip hangs below its bound edge (lowest {lowest})"
     );
 }
+
+/// An 8 mm rod, thinner than the gaps between a coarse sheet's vertices (7.5 cm), sweeps into
+/// it at 5 m/s between two rows: no vertex lies in its path, only the edges between them. The
+/// edge–edge pass carries the sheet ahead of it: where the rod's middle crosses each column of
+/// the sheet, the sheet (interpolated between the rows above and below the rod) is never
+/// behind the rod's front face.
+#[test]
+fn a_rod_between_a_coarse_sheets_vertices_does_not_pass_through_it() {
+    let z = |t: f64| (-0.3 + 5.0 * (t - 0.1).max(0.0)).min(0.1);
+    // Rows at y = 1.5, 1.425, …: the rod's centre at 1.2375 lies halfway between 1.275 and 1.2.
+    let rod = |t: f64| {
+        let c = Vec3::new(0.0, 1.2375, z(t));
+        let e = Vec3::new(0.2, 0.004, 0.004);
+        (c - e, c + e)
+    };
+    let mesh = sheet(8, 8, |u, v| Vec3::new(-0.3 + 0.6 * v, 1.5 - 0.6 * u, 0.0));
+    let top = mesh.groups["edge_u0"].clone();
+    let model = ClothModel::new(&mesh, &Material::cotton(), &top, BendingModel::default()).unwrap();
+    let mut w = World::new(
+        Vec3::new(0.0, -9.81, 0.0),
+        vec![animated_box("rod", 0.5, rod)],
+        implicit(8),
+    );
+    w.add_cloth("sheet", model);
+    let (upper, lower) = (3, 4); // the rows at 1.275 and 1.2
+    for frame in 1..=12 {
+        w.step_frame(0.04).unwrap();
+        let t = frame as f64 * 0.04;
+        if z(t) <= 0.0 {
+            continue;
+        }
+        let x = &w.cloths[0].state.positions;
+        let front = rod(t).1.z;
+        for col in 2..=6 {
+            // The sheet's particles run down each column: column v, row u is v · 9 + u.
+            let (a, b) = (x[col * 9 + upper], x[col * 9 + lower]);
+            let s = ((a.y - 1.2375) / (a.y - b.y)).clamp(0.0, 1.0);
+            let at_rod = a.lerp(&b, s);
+            assert!(
+                at_rod.z >= front - 1e-6,
+                "frame {frame}, column {col}: the sheet at the rod is at z {:.4}, behind its front face {front:.4}",
+                at_rod.z
+            );
+        }
+    }
+}

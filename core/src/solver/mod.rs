@@ -236,11 +236,20 @@ pub(crate) fn finish_substep(
         model.material.friction,
         reactions.as_deref_mut().map(|r| r.as_mut_slice()),
     );
+    let edge_impacts = crate::collider::resolve_edge_impacts(
+        env.colliders,
+        (&model.edges.a, &model.edges.b),
+        previous,
+        &mut state.positions,
+        &mut state.velocities,
+        &model.pinned,
+        model.material.thickness,
+    );
     StepStats {
         substeps: 1,
         newton_iterations,
         linear_iterations,
-        contacts: contacts.len() + contacts.edges.len() + impacts,
+        contacts: contacts.len() + contacts.edges.len() + impacts + edge_impacts,
     }
 }
 
