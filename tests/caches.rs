@@ -30,6 +30,22 @@ fn every_format_holds_the_same_frames_and_converts_losslessly() {
             assert!((a[k] - b[k]).abs() < 1e-6, "{a:?} vs {b:?}");
         }
     }
+    // The OBJ frames as a sequence: the same frames to the digits OBJ keeps.
+    let objs = caches::read(&out.join("tablecloth_obj_plain"), 25.0).unwrap();
+    assert_eq!(
+        (objs.vertices, objs.times.clone()),
+        (pc2.vertices, pc2.times.clone())
+    );
+    for (a, b) in objs
+        .frames
+        .iter()
+        .flatten()
+        .zip(pc2.frames.iter().flatten())
+    {
+        for k in 0..3 {
+            assert!((a[k] - b[k]).abs() < 1e-6, "{a:?} vs {b:?}");
+        }
+    }
     let abc = caches::read(&out.join("tablecloth.abc"), 25.0).unwrap();
     assert_eq!(
         pc2, abc,

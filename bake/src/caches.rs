@@ -23,9 +23,12 @@ fn extension(path: &Path) -> String {
         .to_ascii_lowercase()
 }
 
-/// Reads a cache (PC2, MDD, Maya cache, USD, glTF, Alembic: its first mesh). PC2 and USD store
-/// frame numbers, so `fps` turns them into times.
+/// Reads a cache (PC2, MDD, Maya cache, USD, glTF, Alembic: its first mesh; a folder: an OBJ
+/// per frame). PC2, USD and OBJ sequences count frames, so `fps` turns them into times.
 pub fn read(path: &Path, fps: f64) -> Result<Cache> {
+    if path.is_dir() {
+        return read_obj_sequence(path, fps);
+    }
     Ok(match extension(path).as_str() {
         "pc2" => {
             let c = pc2::read(path)?;
@@ -91,6 +94,48 @@ pub fn read(path: &Path, fps: f64) -> Result<Cache> {
             "{}: not a cache weft reads (`.{other}`; known: .pc2, .mdd, .xml (Maya cache), .usda, .glb, .abc)",
             path.display()
         ),
+    })
+}
+
+/// A folder of OBJ frames (weft's `NAME_obj/NAME_NNNN.obj`, or any package's sequence): every
+/// `.obj` in it in name order, one frame each at `fps` from 0 s, its vertices in the file's
+/// order. Every frame must have the first one's vertex count.
+fn read_obj_sequence(dir: &Path, fps: f64) -> Result<Cache> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read the folder {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| extension(p) == "obj")
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("{}: a folder with no .obj frames", dir.display());
+    }
+    let mut frames = Vec::with_capacity(files.len());
+    for f in &files {
+        let m = weft_importers::load_nodes_as(f, &[], weft_importers::Role::Collider)?;
+        let frame: Vec<[f32; 3]> = m
+            .file_to_sim
+            .iter()
+            .map(|&s| {
+                let p = m.mesh.positions[s as usize];
+                [p.x as f32, p.y as f32, p.z as f32]
+            })
+            .collect();
+        if let Some(first) = frames.first().map(|f: &Vec<[f32; 3]>| f.len()) {
+            if frame.len() != first {
+                bail!(
+                    "{}: {} vertices, but the sequence's first frame has {first}",
+                    f.display(),
+                    frame.len()
+                );
+            }
+        }
+        frames.push(frame);
+    }
+    Ok(Cache {
+        vertices: frames[0].len(),
+        times: (0..frames.len()).map(|k| (k as f64 / fps) as f32).collect(),
+        frames,
     })
 }
 
@@ -167,6 +212,9 @@ pub fn bounds(frames: &[Vec<[f32; 3]>]) -> ([f32; 3], [f32; 3]) {
 
 /// What `weft inspect` says about a cache or a mesh.
 pub fn describe(path: &Path, fps: f64) -> Result<String> {
+    if path.is_dir() {
+        return describe_cache(path, fps);
+    }
     match extension(path).as_str() {
         "glb" if read(path, fps).is_ok_and(|c| c.frames.len() > 1) => describe_cache(path, fps),
         "pc2" | "mdd" | "usda" | "xml" | "abc" => describe_cache(path, fps),
@@ -188,6 +236,7 @@ fn describe_cache(path: &Path, fps: f64) -> Result<String> {
         match extension(path).as_str() {
             "xml" => "Maya (MCC/MCX)".to_string(),
             "abc" => "Alembic".to_string(),
+            _ if path.is_dir() => "OBJ sequence".to_string(),
             e => e.to_uppercase(),
         },
         c.vertices,

@@ -252,7 +252,8 @@ pub enum ShapeSpec {
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         nodes: Vec<String>,
         /// What deforms the mesh: a vertex cache over its vertices in the file's order (PC2,
-        /// MDD, Maya cache, USD, Alembic; relative to the scene file), a character's body baked
+        /// MDD, Maya cache, USD, Alembic, or a folder of OBJ frames; relative to the scene
+        /// file), a character's body baked
         /// by the package that animated it; or a glTF's own animation (the mesh's file itself:
         /// skinned by its joints, morph targets, node transforms; sampled at the scene's fps).
         /// Its vertices are interpolated between samples at every substep; before the first and
