@@ -1,6 +1,6 @@
 //! Alembic (`NAME.abc`), in the Ogawa layout every current reader takes (Maya, Houdini, Blender,
 //! Cinema 4D, Unreal, Marvelous Designer): one `PolyMesh` per cloth with its topology, its
-//! face-varying `uv` (indexed) when the input OBJ has texture coordinates, `P` and `.selfBnds`
+//! face-varying `uv` (indexed) when the input OBJ or glTF has texture coordinates, `P` and `.selfBnds`
 //! sampled at every frame, and, where the input had normals, vertex normals `N` recomputed at
 //! every frame (area-weighted, shared by the copies along a seam) on a uniform time sampling at the bake's fps; each rigid
 //! body an `Xform` with an animated matrix. Frames go to the file as they come (nothing is held
@@ -438,7 +438,9 @@ impl AbcWriter {
                     .constant(&mut ogawa, &counts, 0)?,
             ),
         ];
-        if let Some((values, indices)) = header.obj.and_then(|l| {
+        // An OBJ's texture coordinates by its corners' own indices; a glTF's, one per vertex,
+        // by the corners' vertex indices.
+        let from_obj = header.obj.and_then(|l| {
             let corners = l
                 .face_texcoords
                 .iter()
@@ -447,7 +449,14 @@ impl AbcWriter {
             let flat: Vec<u32> = corners.into_iter().flatten().collect();
             let fits = !flat.is_empty() && flat.iter().all(|&i| (i as usize) < l.texcoords.len());
             fits.then(|| (l.texcoords.clone(), flat))
-        }) {
+        });
+        let from_gltf = header.gltf.and_then(|g| g.uvs.as_ref()).and_then(|uvs| {
+            let flat: Vec<u32> = faces.iter().flat_map(|f| f.iter().rev().copied()).collect();
+            flat.iter()
+                .all(|&i| (i as usize) < uvs.len())
+                .then(|| (uvs.clone(), flat))
+        });
+        if let Some((values, indices)) = from_obj.or(from_gltf) {
             let md = "arrayExtent=1;geoScope=fvr;interpretation=vector;isGeomParam=true;podExtent=2;podName=float32_t";
             let vals = f32_bytes(values.iter().flat_map(|t| [t[0] as f32, t[1] as f32]));
             let vals =

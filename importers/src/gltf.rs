@@ -175,10 +175,12 @@ fn parse_nodes(
         return Err(fail("the scene has no mesh with triangles".into()));
     }
     let uvs = (all_uvs && uvs.len() == positions.len()).then_some(uvs);
+    let layout_uvs = uvs.clone();
     let mut imported = weld(&positions, uvs, faces, groups);
     imported.gltf_layout = Some(GltfLayout {
         source: path.to_path_buf(),
         parts,
+        uvs: layout_uvs,
     });
     check_for(&mut imported, role).map_err(|issue| {
         let at = |face: usize| {

@@ -58,6 +58,9 @@ pub(crate) fn check_for(imported: &mut ImportedMesh, role: Role) -> Result<(), M
 pub struct GltfLayout {
     pub source: PathBuf,
     pub parts: Vec<GltfPart>,
+    /// TEXCOORD_0 per file vertex (v flipped to OBJ's convention, 0 at the bottom), where every
+    /// primitive has one.
+    pub uvs: Option<Vec<[f64; 2]>>,
 }
 
 /// One triangle primitive of one mesh node: file vertices `first..first + count` are its
