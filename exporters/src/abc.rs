@@ -903,10 +903,10 @@ impl<'a> Archive<'a> {
         let stored = if i < h.first_changed || h.last_changed == 0 {
             0
         } else {
-            i.min(h.last_changed) - h.first_changed + 1
+            (i.min(h.last_changed) as usize).saturating_sub(h.first_changed as usize) + 1
         };
         let entry = group
-            .get(per * stored as usize)
+            .get(per.saturating_mul(stored))
             .ok_or_else(|| self.bad(format!("`{}` has no sample {i}", h.name)))?;
         let mut d = self.data(*entry)?;
         d.drain(..d.len().min(16));
@@ -932,7 +932,7 @@ impl<'a> Archive<'a> {
         let headers = &headers[..];
         let mut at = 0;
         let mut index = 1;
-        while at + 32 < headers.len() && index < children.len() {
+        while at + 32 < headers.len() && index < rest.len() {
             let n = self.sized(headers, &mut at, 2)? as usize;
             let name = self.text(headers, &mut at, n)?;
             let md = self.sized(headers, &mut at, 0)?;
@@ -1001,6 +1001,13 @@ impl<'a> Archive<'a> {
         let mut samples = Vec::new();
         for i in 0..vh.samples.max(1) {
             let b = self.sample(&vals_group, vh, i, 1)?;
+            self.decoded.set(self.decoded.get() + b.len() as u64 + 16);
+            if self.decoded.get() > self.budget {
+                return Err(self.bad(format!(
+                    "{path}: {} transform samples, more than the file can hold",
+                    vh.samples
+                )));
+            }
             let channels: Vec<f64> = b
                 .chunks_exact(8)
                 .map(|c| f64::from_le_bytes(c.try_into().expect("eight bytes")))
