@@ -189,6 +189,7 @@ pub fn export(n: usize, frames: usize, dir: &std::path::Path) -> anyhow::Result<
         ("mcc", "c.xml"),
         ("usd", "c.usda"),
         ("gltf", "c.glb"),
+        ("abc", "c.abc"),
         ("obj", "c_obj"),
     ] {
         let path = dir.join(name);
