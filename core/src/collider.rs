@@ -166,6 +166,8 @@ pub struct Collider {
     angular_velocity: Vec3,
     /// The step of the last `move_to`, s.
     last_step: f64,
+    /// A mesh's edges, each once (for the edge–edge pass of a moving mesh).
+    mesh_edges: Vec<[u32; 2]>,
     deformation: Option<Box<Deformation>>,
 }
 
@@ -205,6 +207,10 @@ impl Collider {
         };
         let pose = Pose::new(to_parry(&translation), to_parry(&rotation));
         let aabb = parry.compute_aabb(&pose);
+        let mesh_edges = match &shape {
+            ColliderShape::Mesh { triangles, .. } => unique_edges(triangles),
+            _ => Vec::new(),
+        };
         Collider {
             name: name.into(),
             shape,
@@ -221,6 +227,7 @@ impl Collider {
             linear_velocity: Vec3::zeros(),
             angular_velocity: Vec3::zeros(),
             last_step: 0.0,
+            mesh_edges,
             deformation: None,
         }
     }
@@ -291,8 +298,7 @@ impl Collider {
     /// A moving mesh's edges in world coordinates at the step's start and now (each edge
     /// once); `None` for other shapes and for a mesh that stands still.
     fn moving_edges(&self) -> Option<Vec<([Vec3; 2], [Vec3; 2])>> {
-        let triangles = self.triangles()?;
-        if !self.moves() {
+        if self.mesh_edges.is_empty() || !self.moves() {
             return None;
         }
         let (start, now) = (self.mesh_vertices(true)?, self.mesh_vertices(false)?);
@@ -303,20 +309,18 @@ impl Collider {
                 self.translation + UnitQuaternion::from_scaled_axis(self.rotation) * local
             }
         };
-        let mut seen = std::collections::HashSet::new();
-        let mut out = Vec::new();
-        for t in triangles {
-            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-                if seen.insert((a.min(b), a.max(b))) {
+        Some(
+            self.mesh_edges
+                .iter()
+                .map(|&[a, b]| {
                     let (a, b) = (a as usize, b as usize);
-                    out.push((
+                    (
                         [place(&start[a], true), place(&start[b], true)],
                         [place(&now[a], false), place(&now[b], false)],
-                    ));
-                }
-            }
-        }
-        Some(out)
+                    )
+                })
+                .collect(),
+        )
     }
 
     /// The length of the step the collider last moved over, s (0 before it moved).
@@ -998,6 +1002,18 @@ fn triangle_mesh(vertices: &[Vec3], triangles: &[[u32; 3]]) -> Arc<dyn Shape> {
             Arc::new(TriMesh::new(v, triangles.to_vec()).expect("a mesh checked by its importer"))
         }
     }
+}
+
+/// Every edge of `triangles` once, as (smaller, larger) vertex index.
+fn unique_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut edges: Vec<[u32; 2]> = triangles
+        .iter()
+        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+        .map(|(a, b)| [a.min(b), a.max(b)])
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    edges
 }
 
 /// A triangle's orthonormal frame: along its first edge, its normal (counter-clockwise), and

@@ -697,6 +697,9 @@ pub struct AbcMesh {
     pub samples: Vec<Vec<[f32; 3]>>,
 }
 
+/// A compound property as read: its children's entries and their headers.
+type Compound = (Vec<u64>, Vec<Header>);
+
 /// What a property header says.
 #[derive(Clone, Debug)]
 struct Header {
@@ -957,24 +960,35 @@ impl<'a> Archive<'a> {
         Ok(())
     }
 
+    /// An object's schema compound (`.geom`, `.xform`): its property group entries and their
+    /// headers; `None` when the object has none of that name.
+    fn schema(&self, object: u64, name: &str) -> Result<Option<Compound>, ExportError> {
+        let children = self.group(object)?;
+        let first = children
+            .first()
+            .ok_or_else(|| self.bad("an empty object"))?;
+        let top = self.group(*first)?;
+        let Some(at) = self
+            .property_headers(&top)?
+            .iter()
+            .position(|h| h.name == name)
+        else {
+            return Ok(None);
+        };
+        let group = self.group(top[at])?;
+        let headers = self.property_headers(&group)?;
+        Ok(Some((group, headers)))
+    }
+
     /// An `Xform`'s matrices at its samples' times, and whether it inherits its parent's.
     fn xform(&self, object: u64, path: &str) -> Result<Xform, ExportError> {
-        let children = self.group(object)?;
-        let top = self.group(
-            *children
-                .first()
-                .ok_or_else(|| self.bad("an empty object"))?,
-        )?;
-        let top_headers = self.property_headers(&top)?;
         let identity = Xform {
             inherits: true,
             samples: Vec::new(),
         };
-        let Some(at) = top_headers.iter().position(|h| h.name == ".xform") else {
+        let Some((group, headers)) = self.schema(object, ".xform")? else {
             return Ok(identity);
         };
-        let group = self.group(top[at])?;
-        let headers = self.property_headers(&group)?;
         let find = |name: &str| headers.iter().position(|h| h.name == name && h.kind == 1);
         let inherits = match find(".inherits") {
             Some(i) => {
@@ -1030,19 +1044,9 @@ impl<'a> Archive<'a> {
     }
 
     fn mesh(&self, object: u64, path: &str) -> Result<AbcMesh, ExportError> {
-        let children = self.group(object)?;
-        let top = self.group(
-            *children
-                .first()
-                .ok_or_else(|| self.bad("an empty object"))?,
-        )?;
-        let top_headers = self.property_headers(&top)?;
-        let geom_at = top_headers
-            .iter()
-            .position(|h| h.name == ".geom")
+        let (geom, headers) = self
+            .schema(object, ".geom")?
             .ok_or_else(|| self.bad(format!("{path} has no .geom")))?;
-        let geom = self.group(top[geom_at])?;
-        let headers = self.property_headers(&geom)?;
         let find = |name: &str, pod: u32| -> Result<(Vec<u64>, &Header), ExportError> {
             let i = headers
                 .iter()
