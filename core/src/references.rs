@@ -167,12 +167,7 @@ pub fn catenary(
     let mut w = world(settings, settling_air());
     w.add_cloth("catenary", model);
     let frames = settle(&mut w, 1e-4, 25, 500)?;
-    let lowest = w.cloths[0]
-        .state
-        .positions
-        .iter()
-        .map(|p| p.y)
-        .fold(f64::INFINITY, f64::min);
+    let lowest = crate::metrics::lowest_height(&w.cloths[0].state.positions);
     Ok(outcome(
         "catenary",
         settings,

@@ -197,12 +197,7 @@ fn cloth_bound_to_a_surface_follows_it() {
             "bound particle {i} at {p:?}, its surface point at {want:?}"
         );
     }
-    let lowest = w.cloths[0]
-        .state
-        .positions
-        .iter()
-        .map(|p| p.y)
-        .fold(f64::INFINITY, f64::min);
+    let lowest = weft_core::metrics::lowest_height(&w.cloths[0].state.positions);
     assert!(
         lowest < 0.7,
         "the strip hangs below its bound edge (lowest {lowest})"
