@@ -6,7 +6,7 @@
 
 pub use weft_bake::{bake, caches, checkpoint, demo, protocol, scene};
 pub use weft_core::references;
-pub use weft_lab::{bench, chart, stability, textile};
+pub use weft_lab::{bench, chart, drape_chart, stability, textile};
 
 pub use weft_core as core;
 pub use weft_exporters as exporters;

@@ -39,7 +39,8 @@ enum Command {
     Convert(ConvertArgs),
     /// List the material presets, or show one with its units and sources.
     Presets(PresetsArgs),
-    /// Run a textile test on a preset: cantilever, cusick, kawabata-bending or kawabata-shear.
+    /// Run a textile test on a preset: cantilever, cusick, kawabata-bending, kawabata-shear or
+    /// tensile.
     TestFabric(TestFabricArgs),
 }
 
@@ -86,6 +87,8 @@ enum TestFabric {
     KawabataBending(KawabataArgs),
     /// Kawabata's shear test (KES-FB1): force against shear angle.
     KawabataShear(KawabataArgs),
+    /// The strip tensile test (sides free, clamps 5 cm apart): tension against strain to 20 %.
+    Tensile(KawabataArgs),
     #[command(external_subcommand)]
     Unknown(Vec<String>),
 }
@@ -94,7 +97,8 @@ enum TestFabric {
 struct KawabataArgs {
     /// The preset to test.
     preset: String,
-    /// Test the weft (curvature along the weft, or the weft yarns sheared) instead of the warp.
+    /// Test the weft (curvature along the weft, the weft yarns sheared, or pulled along the weft)
+    /// instead of the warp.
     #[arg(long)]
     weft: bool,
     /// Points on the curve.
@@ -169,9 +173,22 @@ struct StabilityArgs {
 #[derive(Args)]
 struct ChartArgs {
     /// Reference scene: tablecloth, cantilever, hysteresis (the cantilever with bending
-    /// hysteresis, loaded slowly) or catenary.
+    /// hysteresis, loaded slowly) or catenary; or presets (every preset's Cusick drape against
+    /// its bending length).
     #[arg(default_value = "cantilever")]
     scene: String,
+    /// Presets chart: the presets to drape (comma-separated; all of them unless given).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
+    /// Presets chart: rings of the drapemeter's mesh.
+    #[arg(long, default_value_t = 30)]
+    rings: usize,
+    /// Presets chart: specimens per preset.
+    #[arg(long, default_value_t = 3)]
+    specimens: usize,
+    /// Presets chart: folders of user presets (TOML) besides the built-in ones.
+    #[arg(long)]
+    presets: Vec<PathBuf>,
     /// Subdivisions of the cloth (a side of the tablecloth, the length of a strip).
     #[arg(long, default_value_t = 20)]
     subdivisions: usize,
@@ -754,6 +771,9 @@ fn bench_command(a: BenchArgs) -> Result<()> {
 }
 
 fn chart_command(a: ChartArgs) -> Result<()> {
+    if a.scene == "presets" {
+        return presets_chart(a);
+    }
     let methods = parse_methods(&a.solvers)?;
     if a.ensemble == 0 {
         bail!("--ensemble must be at least 1");
@@ -797,6 +817,43 @@ fn chart_command(a: ChartArgs) -> Result<()> {
     }
     let name = format!("{}_{}", a.scene, a.subdivisions);
     for f in weft::chart::write(&points, &a.output, &name)? {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// `weft chart presets`: the drapemeter on every preset (or those named), a table and a picture.
+fn presets_chart(a: ChartArgs) -> Result<()> {
+    let library = preset_library(&a.presets)?;
+    let presets: Vec<weft_presets::Preset> = if a.only.is_empty() {
+        library.all().to_vec()
+    } else {
+        a.only
+            .iter()
+            .map(|n| library.get(n))
+            .collect::<Result<_, _>>()?
+    };
+    if a.specimens == 0 || a.rings < 4 {
+        bail!("--specimens must be at least 1 and --rings at least 4");
+    }
+    let points = weft::drape_chart::run(&presets, a.rings, a.specimens)?;
+    println!(
+        "{:<28} {:>7} {:>10} {:>10} {:>13} {:>5}",
+        "preset", "g/m²", "c warp cm", "c weft cm", "drape %", "nodes"
+    );
+    for p in &points {
+        println!(
+            "{:<28} {:>7.0} {:>10.2} {:>10.2} {:>6.1} ± {:<4.1} {:>5}",
+            p.preset,
+            p.density * 1000.0,
+            p.bending_length_warp_m * 100.0,
+            p.bending_length_weft_m * 100.0,
+            p.drape_coefficient,
+            p.drape_spread,
+            p.nodes
+        );
+    }
+    for f in weft::drape_chart::write(&points, &a.output)? {
         println!("wrote {}", f.display());
     }
     Ok(())
@@ -887,8 +944,14 @@ fn presets_command(a: PresetsArgs) -> Result<()> {
             println!("{doc}");
         }
         PresetsAction::List => {
+            let width = library
+                .all()
+                .iter()
+                .map(|p| p.name.len())
+                .max()
+                .unwrap_or(0);
             for p in library.all() {
-                println!("{:<14} {}", p.name, p.description);
+                println!("{:<width$} {}", p.name, p.description);
             }
         }
         PresetsAction::Show { name } => println!("{}", library.get(&name)?.describe()),
@@ -904,9 +967,11 @@ fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
     let library = preset_library(&a.presets)?;
     let preset = match &a.test {
         TestFabric::Cantilever { preset, .. } | TestFabric::Cusick { preset, .. } => preset,
-        TestFabric::KawabataBending(k) | TestFabric::KawabataShear(k) => &k.preset,
+        TestFabric::KawabataBending(k) | TestFabric::KawabataShear(k) | TestFabric::Tensile(k) => {
+            &k.preset
+        }
         TestFabric::Unknown(args) => bail!(
-            "unknown textile test `{}` (known: cantilever, cusick, kawabata-bending, kawabata-shear)",
+            "unknown textile test `{}` (known: cantilever, cusick, kawabata-bending, kawabata-shear, tensile)",
             args[0]
         ),
     };
@@ -976,20 +1041,26 @@ fn test_fabric_command(a: TestFabricArgs) -> Result<()> {
                 );
             }
         }
-        TestFabric::KawabataBending(ref k) | TestFabric::KawabataShear(ref k) => {
+        TestFabric::KawabataBending(ref k)
+        | TestFabric::KawabataShear(ref k)
+        | TestFabric::Tensile(ref k) => {
             let s = Default::default();
-            let r = if matches!(a.test, TestFabric::KawabataBending(_)) {
-                weft::textile::kawabata_bending(&preset, &s, 16, k.points, k.weft)?
-            } else {
-                weft::textile::kawabata_shear(&preset, &s, 16, k.points, k.weft)?
+            let r = match a.test {
+                TestFabric::KawabataBending(_) => {
+                    weft::textile::kawabata_bending(&preset, &s, 16, k.points, k.weft)?
+                }
+                TestFabric::KawabataShear(_) => {
+                    weft::textile::kawabata_shear(&preset, &s, 16, k.points, k.weft)?
+                }
+                _ => weft::textile::tensile(&preset, &s, 16, k.points, k.weft, 0.2)?,
             };
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
-                let (x, y) = if r.test == "bending" {
-                    ("curvature 1/m", "moment N·m/m")
-                } else {
-                    ("shear angle °", "force N/m")
+                let (x, y) = match r.test.as_str() {
+                    "bending" => ("curvature 1/m", "moment N·m/m"),
+                    "shear" => ("shear angle °", "force N/m"),
+                    _ => ("strain", "tension N/m"),
                 };
                 println!(
                     "{} {} along the {} ({x}: simulated, preset's law):",

@@ -106,7 +106,8 @@ addon = sys.modules[module]
 prefs = bpy.context.preferences.addons[module].preferences
 prefs.weft_path = weft_binary
 check("denim" in [n for n, _ in addon.known_presets(bpy.context)] and
-      [n for n, _ in addon.preset_search(None, bpy.context, "DEN")] == ["denim"],
+      [n for n, _ in addon.preset_search(None, bpy.context, "DEN")]
+      == ["denim", "wang2011-11oz-black-denim"],
       "the preset list (and its search) comes from `weft presets list --json`")
 
 scene = bpy.context.scene

@@ -424,7 +424,30 @@ fn chart_and_stability_through_the_binary() {
         1,
         &["magic", "implicit", "rapier"],
     );
-    refused(&["chart", "origami", "-o", o], 1, &["origami"]);
+    refused(&["chart", "origami", "-o", o], 1, &["origami", "presets"]);
+    // The presets chart: two presets on a coarse drapemeter, one specimen each.
+    let out = weft(&[
+        "chart",
+        "presets",
+        "--only",
+        "silk,wang2011-royal-target",
+        "--rings",
+        "8",
+        "--specimens",
+        "1",
+        "-o",
+        o,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(dir.path().join("presets.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(csv.contains("wang2011-royal-target,true,0.22,"), "{csv}");
+    assert!(dir.path().join("presets.png").exists());
+    refused(
+        &["chart", "presets", "--only", "velvet", "-o", o],
+        1,
+        &["velvet", "cotton"],
+    );
     refused(
         &["stability", "--solvers", "magic", "-o", o],
         1,

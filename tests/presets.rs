@@ -214,19 +214,10 @@ force = [0.0, 1.5, 5.0, 12.0]
         .unwrap();
     let preset = library.get("stiffening").unwrap();
     let s = weft_core::SolverSettings::default();
-    let gives_back = |t: weft::textile::KawabataTest| {
-        for p in &t.points {
-            assert!(
-                (p.measured / p.expected - 1.0).abs() < 0.03,
-                "{} at {}: {} vs {}",
-                t.test,
-                p.x,
-                p.measured,
-                p.expected
-            );
-        }
-    };
-    gives_back(weft::textile::kawabata_shear(&preset, &s, 8, 4, false).unwrap());
+    gives_back(
+        &weft::textile::kawabata_shear(&preset, &s, 8, 4, false).unwrap(),
+        0.03,
+    );
     let linear = weft_presets::Preset {
         material: weft_core::Material {
             bending_curve: None,
@@ -235,7 +226,26 @@ force = [0.0, 1.5, 5.0, 12.0]
         ..preset.clone()
     };
     for p in [&preset, &linear] {
-        gives_back(weft::textile::kawabata_bending(p, &s, 16, 5, false).unwrap());
+        gives_back(
+            &weft::textile::kawabata_bending(p, &s, 16, 5, false).unwrap(),
+            0.03,
+        );
+    }
+}
+
+/// Every point of a simulated textile test within `tolerance` of the preset's own law.
+fn gives_back(t: &weft::textile::KawabataTest, tolerance: f64) {
+    for p in &t.points {
+        assert!(
+            (p.measured / p.expected - 1.0).abs() < tolerance,
+            "{} {} {} at {}: {} vs {}",
+            t.preset,
+            t.test,
+            t.direction,
+            p.x,
+            p.measured,
+            p.expected
+        );
     }
 }
 
@@ -285,4 +295,33 @@ fn the_quintic_law_hangs_as_its_integral_says() {
         "grew {grown} m, expected {expected} m (linear law: {} m)",
         rho_g * h * h / (2.0 * e)
     );
+}
+
+/// Each of Wang et al. (2011)'s measured fabrics, simulated on weft's own instruments, gives
+/// back the curves its data imply (the presets' curves, which the presets crate checks against
+/// ARCSim's evaluation of the data), every point within 3 %, along warp and weft: the strip
+/// tensile test to 20 % strain, the Kawabata shear test to 8° and the pure-bending test over
+/// the data's range (to 40 m⁻¹). The Peirce cantilever (20 elements) finds the overhang the
+/// elastica of the measured bending curve gives within 3 %, and the bending length it implies
+/// lies inside the range of Feng et al. (2022)'s 618 fabrics (0.76–3.9 cm).
+#[test]
+fn each_measured_fabric_gives_back_its_data_on_weft_instruments() {
+    let s = weft_core::SolverSettings::default();
+    let within = |t: &weft::textile::KawabataTest| gives_back(t, 0.03);
+    let measured: Vec<_> = weft_presets::built_in()
+        .into_iter()
+        .filter(|p| p.wang2011.is_some())
+        .collect();
+    assert_eq!(measured.len(), 10);
+    for p in &measured {
+        for weft in [false, true] {
+            within(&weft::textile::tensile(p, &s, 8, 4, weft, 0.2).unwrap());
+            within(&weft::textile::kawabata_shear(p, &s, 8, 4, weft).unwrap());
+            within(&weft::textile::kawabata_bending_up_to(p, &s, 16, 4, weft, 40.0).unwrap());
+        }
+        let c = weft::textile::cantilever(p, &s, 20).unwrap();
+        assert!(c.relative_error < 0.03, "{}: {c:?}", p.name);
+        let cm = 100.0 * c.implied_bending_length_m;
+        assert!((0.76..3.9).contains(&cm), "{}: {cm} cm", p.name);
+    }
 }

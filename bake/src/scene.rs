@@ -183,12 +183,25 @@ impl MaterialOverrides {
         self.0.insert(key.to_string(), value.into());
     }
 
-    /// `m` with these overrides: each key replaces the preset's value (a curve as a whole).
+    /// `m` with these overrides: each key replaces the preset's value (a curve as a whole), and
+    /// a linear constant replaces the preset's curve for it (`bending = 1e-5` on a measured
+    /// preset means a linear 1e-5 along the warp, not its curve) unless the curve is given too.
     pub fn apply(&self, m: &Material) -> Result<Material, String> {
         if self.0.is_empty() {
             return Ok(m.clone());
         }
         let mut merged = toml::Table::try_from(m).map_err(|e| e.to_string())?;
+        for (constant, curve) in [
+            ("stretch", "stretch_curve"),
+            ("stretch_weft", "stretch_curve_weft"),
+            ("shear", "shear_curve"),
+            ("bending", "bending_curve"),
+            ("bending_weft", "bending_curve_weft"),
+        ] {
+            if self.0.contains_key(constant) && !self.0.contains_key(curve) {
+                merged.remove(curve);
+            }
+        }
         merged.extend(self.0.iter().map(|(k, v)| (k.clone(), v.clone())));
         merged
             .try_into()
@@ -1020,6 +1033,23 @@ mod tests {
             .to_string();
         assert!(e.contains("bending") || e.contains("f64"), "{e}");
         assert_eq!(MaterialOverrides::default().apply(&cotton).unwrap(), cotton);
+    }
+
+    /// On a measured preset, overriding a constant replaces its curve; the other curves stay.
+    #[test]
+    fn a_constant_overrides_the_curve_it_stands_for() {
+        let denim = weft_presets::get("wang2011-11oz-black-denim")
+            .unwrap()
+            .material;
+        let mut o = MaterialOverrides::default();
+        o.set("bending", 1e-5);
+        let m = o.apply(&denim).unwrap();
+        assert_eq!(m.bending, 1e-5);
+        assert!(m.bending_curve.is_none());
+        assert_eq!(m.bending_curve_weft, denim.bending_curve_weft);
+        assert_eq!(m.stretch_curve, denim.stretch_curve);
+        let (warp, _) = m.bending_curves().unwrap().unwrap();
+        assert!((warp.eval(20.0).0 - 2e-4).abs() < 1e-15);
     }
 
     #[test]

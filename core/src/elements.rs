@@ -313,8 +313,17 @@ pub fn membrane_law(te: &TriangleElements, t: usize, c: Condition, value: f64) -
             } else {
                 te.weft[t]
             };
-            let (tau, dtau) = te.tension.eval(value);
-            (k * tau, k * dtau)
+            match &te.stretch_curves {
+                Some((warp, weft)) => {
+                    let curve = if c == Condition::Warp { warp } else { weft };
+                    let (tension, slope) = curve.eval(value);
+                    (te.area[t] * tension, te.area[t] * slope)
+                }
+                None => {
+                    let (tau, dtau) = te.tension.eval(value);
+                    (k * tau, k * dtau)
+                }
+            }
         }
         Condition::Shear => match &te.shear_curve {
             None => (te.shear[t] * value, te.shear[t]),
@@ -332,6 +341,11 @@ pub fn membrane_law(te: &TriangleElements, t: usize, c: Condition, value: f64) -
 /// Energy of condition `c` of triangle `t` at value `value`, J.
 pub fn membrane_energy(te: &TriangleElements, t: usize, c: Condition, value: f64) -> f64 {
     match c {
+        Condition::Warp | Condition::Weft if te.stretch_curves.is_some() => {
+            let (warp, weft) = te.stretch_curves.as_ref().unwrap();
+            let curve = if c == Condition::Warp { warp } else { weft };
+            te.area[t] * curve.integral(value)
+        }
         Condition::Warp => te.warp[t] * te.tension.energy(value),
         Condition::Weft => te.weft[t] * te.tension.energy(value),
         Condition::Shear => match &te.shear_curve {

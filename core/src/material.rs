@@ -61,6 +61,13 @@ pub struct Material {
     /// `shear` (Kawabata KES-FB1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shear_curve: Option<ShearCurve>,
+    /// Measured tension per width against strain, T(ε), along the warp, in place of `stretch`'s
+    /// law (a strip test with free sides: engineering strain, N/m). With the triangle membrane.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stretch_curve: Option<StretchCurve>,
+    /// T(ε) along the weft, where it differs from the warp's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stretch_curve_weft: Option<StretchCurve>,
 }
 
 /// The in-plane discretisation.
@@ -132,6 +139,25 @@ pub struct ShearCurve {
     pub polynomial: Vec<f64>,
 }
 
+/// A measured tensile curve: points (engineering strain, tension per width N/m) from the origin,
+/// or the odd polynomial T = c₁ ε + c₂ ε|ε| + … (N/m). Compression mirrors tension.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StretchCurve {
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub strain: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tension: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub polynomial: Vec<f64>,
+}
+
+impl StretchCurve {
+    pub fn curve(&self) -> Result<Curve, String> {
+        Curve::new(&self.strain, &self.tension, &self.polynomial)
+    }
+}
+
 /// A response curve y(x) for x ≥ 0, extended oddly (y(−x) = −y(x)): piecewise linear through
 /// points that start at the origin (the last segment's slope beyond them), or a polynomial
 /// Σ cₖ x^k (k from 1) in |x|. Monotone non-decreasing, so the energy it stands for is convex.
@@ -194,8 +220,8 @@ impl Curve {
         let (s, a) = (x.signum(), x.abs());
         match self {
             Curve::Points { x: px, y: py } => {
-                let last = px.len() - 2;
-                let k = px[1..].iter().position(|&p| a <= p).unwrap_or(last);
+                // The segment [x_k, x_k+1] holding a (the last one beyond the points).
+                let k = (px[1..].partition_point(|&p| p < a)).min(px.len() - 2);
                 let slope = (py[k + 1] - py[k]) / (px[k + 1] - px[k]);
                 (s * (py[k] + slope * (a - px[k])), slope)
             }
@@ -243,6 +269,52 @@ impl Curve {
     /// The slope at the origin (the linear constant the curve starts with).
     pub fn initial_slope(&self) -> f64 {
         self.eval(0.0).1
+    }
+
+    /// The x ≥ 0 at which the curve reaches `y` ≥ 0 (the first, where it holds level).
+    pub fn inverse(&self, y: f64) -> f64 {
+        let y = y.max(0.0);
+        match self {
+            Curve::Points { x: px, y: py } => {
+                let k = py[1..].partition_point(|&p| p < y).min(px.len() - 2);
+                let slope = (py[k + 1] - py[k]) / (px[k + 1] - px[k]);
+                if slope > 0.0 {
+                    px[k] + (y - py[k]) / slope
+                } else {
+                    px[k]
+                }
+            }
+            Curve::Polynomial(_) => {
+                let mut hi = 1.0;
+                while self.eval(hi).0 < y && hi < 1e12 {
+                    hi *= 2.0;
+                }
+                let mut lo = 0.0;
+                for _ in 0..100 {
+                    let mid = 0.5 * (lo + hi);
+                    if self.eval(mid).0 < y {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                0.5 * (lo + hi)
+            }
+        }
+    }
+
+    /// The steepest slope for |x| up to `x` (for step-size bounds).
+    pub fn max_slope(&self, x: f64) -> f64 {
+        match self {
+            Curve::Points { x: px, .. } => px
+                .iter()
+                .filter(|&&p| p < x)
+                .map(|&p| self.eval(p).1)
+                .fold(self.eval(x).1, f64::max),
+            Curve::Polynomial(_) => (0..=100)
+                .map(|k| self.eval(x * k as f64 / 100.0).1)
+                .fold(0.0, f64::max),
+        }
     }
 }
 
@@ -309,6 +381,29 @@ impl Tension {
     }
 }
 
+/// Warp and weft curves where either is given: a missing weft curve is the warp's (or the weft's
+/// linear constant, where given), a missing warp curve the warp's linear constant.
+fn curve_pair(
+    warp: Option<Result<Curve, String>>,
+    weft: Option<Result<Curve, String>>,
+    warp_linear: f64,
+    weft_linear: Option<f64>,
+) -> Result<Option<(Curve, Curve)>, String> {
+    let linear = |e: f64| Curve::Points {
+        x: vec![0.0, 1.0],
+        y: vec![0.0, e],
+    };
+    Ok(match (warp.transpose()?, weft.transpose()?) {
+        (None, None) => None,
+        (Some(w), None) => {
+            let weft = weft_linear.map_or_else(|| w.clone(), linear);
+            Some((w, weft))
+        }
+        (None, Some(f)) => Some((linear(warp_linear), f)),
+        (Some(w), Some(f)) => Some((w, f)),
+    })
+}
+
 /// ε₀ of the quintic law where a material does not give one.
 pub const DEFAULT_QUINTIC_STRAIN: f64 = 0.01;
 
@@ -337,6 +432,8 @@ impl Material {
             bending_curve: None,
             bending_curve_weft: None,
             shear_curve: None,
+            stretch_curve: None,
+            stretch_curve_weft: None,
         }
     }
 
@@ -360,25 +457,22 @@ impl Material {
     /// The warp's and weft's bending curves, if the material has any (a missing one is the
     /// other's, or the linear rigidity as a one-segment curve).
     pub fn bending_curves(&self) -> Result<Option<(Curve, Curve)>, String> {
-        let linear = |b: f64| Curve::Points {
-            x: vec![0.0, 1.0],
-            y: vec![0.0, b],
-        };
-        let warp = self.bending_curve.as_ref().map(|c| c.curve()).transpose()?;
-        let weft = self
-            .bending_curve_weft
-            .as_ref()
-            .map(|c| c.curve())
-            .transpose()?;
-        Ok(match (warp, weft) {
-            (None, None) => None,
-            (Some(w), None) => {
-                let weft = self.bending_weft.map_or_else(|| w.clone(), linear);
-                Some((w, weft))
-            }
-            (None, Some(f)) => Some((linear(self.bending), f)),
-            (Some(w), Some(f)) => Some((w, f)),
-        })
+        curve_pair(
+            self.bending_curve.as_ref().map(|c| c.curve()),
+            self.bending_curve_weft.as_ref().map(|c| c.curve()),
+            self.bending,
+            self.bending_weft,
+        )
+    }
+
+    /// The warp's and weft's tensile curves, likewise.
+    pub fn stretch_curves(&self) -> Result<Option<(Curve, Curve)>, String> {
+        curve_pair(
+            self.stretch_curve.as_ref().map(|c| c.curve()),
+            self.stretch_curve_weft.as_ref().map(|c| c.curve()),
+            self.stretch,
+            self.stretch_weft,
+        )
     }
 
     /// Stretch stiffness (uniaxial, N/m) along a direction at angle θ to the warp, from cos θ.
@@ -438,9 +532,27 @@ impl Material {
                 self.bending_curve_weft.as_ref().map(|c| c.curve()),
             ),
             ("shear_curve", self.shear_curve.as_ref().map(|c| c.curve())),
+            (
+                "stretch_curve",
+                self.stretch_curve.as_ref().map(|c| c.curve()),
+            ),
+            (
+                "stretch_curve_weft",
+                self.stretch_curve_weft.as_ref().map(|c| c.curve()),
+            ),
         ] {
             if let Some(Err(why)) = curve {
                 return Err(format!("material `{name}` {why}"));
+            }
+        }
+        if self.stretch_curve.is_some() || self.stretch_curve_weft.is_some() {
+            if self.membrane != Membrane::Triangles {
+                return Err("material `stretch_curve` needs `membrane = \"triangles\"` (edge springs take the linear or quintic law)".into());
+            }
+            if self.stretch_law != StretchLaw::Linear {
+                return Err(
+                    "material `stretch_curve` replaces `stretch_law`; give one or the other".into(),
+                );
             }
         }
         for (name, value, unit, ok) in checks {

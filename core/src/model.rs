@@ -142,6 +142,9 @@ pub struct TriangleElements {
     pub conditions: Vec<Condition>,
     pub tension: Tension,
     pub shear_curve: Option<Curve>,
+    /// Measured tensile curves T(ε) along warp and weft (N/m), in place of `tension`: then
+    /// W′ = A T(C), and `warp`/`weft` hold A times the curves' initial slopes.
+    pub stretch_curves: Option<(Curve, Curve)>,
 }
 
 impl TriangleElements {
@@ -357,9 +360,18 @@ impl ClothModel {
             .as_ref()
             .map_or(material.shear, |c| c.initial_slope());
         let stretches = material.membrane == Membrane::Triangles;
+        let stretch_curves = material.stretch_curves().map_err(ModelError::Material)?;
+        let (warp_modulus, weft_modulus) = match &stretch_curves {
+            Some((w, f)) => (w.initial_slope(), f.initial_slope()),
+            None => (
+                material.stretch,
+                material.stretch_weft.unwrap_or(material.stretch),
+            ),
+        };
         let mut membrane = TriangleElements {
             tension,
             shear_curve,
+            stretch_curves: stretch_curves.filter(|_| stretches),
             ..TriangleElements::default()
         };
         if stretches {
@@ -371,7 +383,6 @@ impl ClothModel {
             membrane.conditions.push(Condition::Shear);
         }
         if !membrane.conditions.is_empty() {
-            let weft_stretch = material.stretch_weft.unwrap_or(material.stretch);
             for (t, tri) in mesh.triangles.iter().enumerate() {
                 let (du, dv) = warp_weft_coefficients(mesh, t, material.grain_angle);
                 membrane.v.push(*tri);
@@ -379,7 +390,7 @@ impl ClothModel {
                 membrane.dv.push(dv);
                 membrane.area.push(area[t]);
                 let (warp, weft) = if stretches {
-                    (material.stretch * area[t], weft_stretch * area[t])
+                    (warp_modulus * area[t], weft_modulus * area[t])
                 } else {
                     (0.0, 0.0)
                 };

@@ -254,6 +254,26 @@ pub fn strip_elastica_with_hysteresis(
 /// The elastica of `length` loaded with `q` beyond its first `unloaded` metres, tip position
 /// from the point at `unloaded`.
 fn elastica_with_root(length: f64, unloaded: f64, b: f64, hb: f64, q: f64) -> (f64, f64) {
+    elastica_with_law(length, unloaded, &|m: f64| (m - hb).max(0.0) / b, q)
+}
+
+/// The cantilever elastica of a fabric with a nonlinear bending law: `curvature(M)` gives the
+/// curvature at which a section carries the moment M per width (the inverse of a measured
+/// M(κ)); tip position (reach, deflection) of a strip `length` long under weight `q` per area.
+pub fn elastica_tip_position_with(
+    length: f64,
+    curvature: &dyn Fn(f64) -> f64,
+    q: f64,
+) -> (f64, f64) {
+    elastica_with_law(length, 0.0, curvature, q)
+}
+
+fn elastica_with_law(
+    length: f64,
+    unloaded: f64,
+    curvature: &dyn Fn(f64) -> f64,
+    q: f64,
+) -> (f64, f64) {
     let steps = 4000;
     let ds = length / steps as f64;
     let root_step = (unloaded / ds).round() as usize;
@@ -262,7 +282,7 @@ fn elastica_with_root(length: f64, unloaded: f64, b: f64, hb: f64, q: f64) -> (f
     let shoot = |m0: f64| {
         let rate = |s: f64, y: [f64; 4]| {
             [
-                (y[1] - hb).max(0.0) / b,
+                curvature(y[1]),
                 -q * (length - s.max(unloaded)) * y[0].cos(),
                 y[0].sin(),
                 y[0].cos(),

@@ -191,7 +191,7 @@ pub fn run(
         (references::model(scene, subdivisions)?, None)
     } else {
         anyhow::bail!(
-            "unknown chart scene `{scene}` (known: {})",
+            "unknown chart scene `{scene}` (known: {}, presets)",
             SCENES.join(", ")
         );
     };

@@ -11,7 +11,7 @@ use weft_core::{Material, SolverSettings};
 use weft_presets::Preset;
 
 use weft_core::mesh::waviness;
-use weft_core::references::{elastica_tip_position, settled_tip};
+use weft_core::references::{elastica_tip_position, elastica_tip_position_with, settled_tip};
 
 /// The test's angle, degrees.
 pub const PEIRCE_ANGLE: f64 = 41.5;
@@ -28,8 +28,10 @@ pub struct CantileverTest {
     pub bending_length_m: f64,
     /// G = W c³, N·m (per unit width).
     pub flexural_rigidity_nm: f64,
-    /// The preset's bending rigidity B, N·m.
+    /// The preset's bending rigidity B, N·m (a measured curve's initial slope).
     pub preset_bending_nm: f64,
+    /// Peirce's bending length of the elastica's overhang: what the preset's law implies, m.
+    pub implied_bending_length_m: f64,
     /// |overhang − elastica overhang| / elastica overhang.
     pub relative_error: f64,
 }
@@ -80,10 +82,19 @@ pub fn cantilever(
         );
     }
     let theta = PEIRCE_ANGLE.to_radians();
+    // A measured bending curve along the strip (the warp): the elastica of that law.
+    let law = material
+        .bending_curves()
+        .map_err(anyhow::Error::msg)?
+        .map(|(warp, _)| warp);
+    let b = law.as_ref().map_or(b, |c| c.initial_slope());
     let scale = (b / w).cbrt();
     let elastica = find_length(
         |l| {
-            let (x, y) = elastica_tip_position(l, b, w);
+            let (x, y) = match &law {
+                Some(curve) => elastica_tip_position_with(l, &|m| curve.inverse(m), w),
+                None => elastica_tip_position(l, b, w),
+            };
             Ok(y.atan2(x))
         },
         scale,
@@ -107,6 +118,7 @@ pub fn cantilever(
         bending_length_m: c,
         flexural_rigidity_nm: w * c * c * c,
         preset_bending_nm: b,
+        implied_bending_length_m: bending_length(elastica, theta),
         relative_error: (overhang - elastica).abs() / elastica,
     })
 }
@@ -537,9 +549,9 @@ impl crate::chart::Plot for CusickPicture<'_> {
 /// One point of a simulated Kawabata curve: the imposed deformation and the measured response.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct CurvePoint {
-    /// Curvature (1/m) for bending, shear angle (degrees) for shear.
+    /// Curvature (1/m) for bending, shear angle (degrees) for shear, strain for tensile.
     pub x: f64,
-    /// Measured moment per width (N·m/m) or shear force per length (N/m).
+    /// Measured moment per width (N·m/m), shear force per length or tension per width (N/m).
     pub measured: f64,
     /// What the preset's own law says (its curve, or its linear constant), same unit.
     pub expected: f64,
@@ -548,7 +560,7 @@ pub struct CurvePoint {
 #[derive(Clone, Debug, Serialize)]
 pub struct KawabataTest {
     pub preset: String,
-    /// "bending" (KES-FB2) or "shear" (KES-FB1).
+    /// "bending" (KES-FB2), "shear" (KES-FB1) or "tensile" (the strip test).
     pub test: String,
     /// "warp" or "weft": the direction of the curvature or of the yarns sheared against.
     pub direction: String,
@@ -601,6 +613,18 @@ pub fn kawabata_bending(
     steps: usize,
     weft: bool,
 ) -> anyhow::Result<KawabataTest> {
+    kawabata_bending_up_to(preset, settings, segments, steps, weft, KES_MAX_CURVATURE)
+}
+
+/// `kawabata_bending` with the curvature stepped up to `max_curvature` (1/m) instead of KES's.
+pub fn kawabata_bending_up_to(
+    preset: &Preset,
+    settings: &SolverSettings,
+    segments: usize,
+    steps: usize,
+    weft: bool,
+    max_curvature: f64,
+) -> anyhow::Result<KawabataTest> {
     use weft_core::{mesh::sheet, ClothModel, Vec3};
     let material = Material {
         bending_hysteresis: 0.0,
@@ -630,7 +654,7 @@ pub fn kawabata_bending(
     };
     let mut points = Vec::new();
     for step in 1..=steps.max(1) {
-        let k = KES_MAX_CURVATURE * step as f64 / steps.max(1) as f64;
+        let k = max_curvature * step as f64 / steps.max(1) as f64;
         let (x, f) = specimen.hold(&mesh.positions, |p| on_arc(p, k))?;
         let centre = moving.iter().map(|&i| x[i as usize]).sum::<Vec3>() / moving.len() as f64;
         let torque: f64 = moving
@@ -641,7 +665,7 @@ pub fn kawabata_bending(
         points.push(CurvePoint {
             x: k,
             measured: -torque / width,
-            expected: expected_bending(&material, false, k)?,
+            expected: expected_bending(&material, weft, k)?,
         });
     }
     Ok(finish(preset, "bending", weft, points))
@@ -688,14 +712,89 @@ pub fn kawabata_shear(
         let (_, f) = specimen.hold(&mesh.positions, |p| {
             Vec3::new(p.x + p.z * phi.sin(), 0.0, p.z * phi.cos())
         })?;
-        let along: f64 = moving.iter().map(|&i| f[i as usize].x).sum();
+        // Over the clamp's middle half, away from the free ends where trellising relaxes
+        // (there a soft yarn direction lets the corners turn less: 4 % less force for the
+        // measured denim along its weft); its ends' particles count half.
+        let along: f64 = moving
+            .iter()
+            .map(|&i| {
+                let x = mesh.positions[i as usize].x / width;
+                let w = if (x - 0.5).abs() < 0.25 - 1e-9 {
+                    1.0
+                } else if (x - 0.5).abs() < 0.25 + 1e-9 {
+                    0.5
+                } else {
+                    0.0
+                };
+                w * f[i as usize].x
+            })
+            .sum();
         points.push(CurvePoint {
             x: phi.to_degrees(),
-            measured: -along / width,
+            measured: -along / (0.5 * width),
             expected: law(phi)?,
         });
     }
     Ok(finish(preset, "shear", weft, points))
+}
+
+/// The strip tensile test (KES-FB1's tensile mode, ISO 13934-1's strip): a specimen 5 cm
+/// between its clamps and 2 cm wide, its sides free, one clamp fixed and the other drawn along
+/// the specimen to strain ε, the rest settled without gravity; the tension per width is the
+/// force the cloth exerts on the moving clamp along it, per the specimen's width. ε steps up to
+/// `max_strain`. `weft` pulls along the weft.
+pub fn tensile(
+    preset: &Preset,
+    settings: &SolverSettings,
+    segments: usize,
+    steps: usize,
+    weft: bool,
+    max_strain: f64,
+) -> anyhow::Result<KawabataTest> {
+    use weft_core::{mesh::sheet, ClothModel, Vec3};
+    let material = kawabata_material(preset, weft);
+    let (gap, width) = (0.05, 0.02);
+    let n = segments.max(4);
+    let across = ((width / (gap / n as f64)).round() as usize).max(2);
+    let mesh = sheet(n, across, |u, v| Vec3::new(u * gap, 0.0, v * width));
+    let dx = gap / n as f64;
+    let column = |i: u32| (mesh.positions[i as usize].x / dx).round() as usize;
+    let moving: Vec<u32> = (0..mesh.positions.len() as u32)
+        .filter(|&i| column(i) == n)
+        .collect();
+    let pins: Vec<u32> = (0..mesh.positions.len() as u32)
+        .filter(|&i| column(i) == 0 || column(i) == n)
+        .collect();
+    let model = ClothModel::new(&mesh, &material, &pins, Default::default())?;
+    let mut specimen = Specimen::new(settings, model);
+    // T(ε) the preset's law gives along the test's direction.
+    let law = |e: f64| -> anyhow::Result<f64> {
+        Ok(
+            match material.stretch_curves().map_err(anyhow::Error::msg)? {
+                Some((warp, weft_curve)) => if weft { weft_curve } else { warp }.eval(e).0,
+                None => {
+                    let modulus = if weft {
+                        material.stretch_weft.unwrap_or(material.stretch)
+                    } else {
+                        material.stretch
+                    };
+                    modulus * material.tension().eval(e).0
+                }
+            },
+        )
+    };
+    let mut points = Vec::new();
+    for step in 1..=steps.max(1) {
+        let e = max_strain * step as f64 / steps.max(1) as f64;
+        let (_, f) = specimen.hold(&mesh.positions, |p| Vec3::new(p.x * (1.0 + e), p.y, p.z))?;
+        let along: f64 = moving.iter().map(|&i| f[i as usize].x).sum();
+        points.push(CurvePoint {
+            x: e,
+            measured: -along / width,
+            expected: law(e)?,
+        });
+    }
+    Ok(finish(preset, "tensile", weft, points))
 }
 
 /// A Kawabata specimen on its instrument: no gravity (the instrument holds it so that gravity

@@ -4,6 +4,9 @@
 use serde::Deserialize;
 use weft_core::Material;
 
+pub mod wang2011;
+pub use wang2011::Wang2011;
+
 /// A named fabric.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -12,7 +15,40 @@ pub struct Preset {
     pub description: String,
     pub source: String,
     pub material: Material,
+    /// The measured data the material was converted from, where it was (see `wang2011`).
+    #[serde(skip)]
+    pub wang2011: Option<Wang2011>,
 }
+
+/// A preset file that carries Wang et al. (2011)'s data: `[wang2011]` as in ARCSim's file, and
+/// `[material]` with only what the data does not hold.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MeasuredFile {
+    name: String,
+    description: String,
+    source: String,
+    wang2011: Wang2011,
+    material: toml::Table,
+}
+
+/// What `[wang2011]` sets, so `[material]` may not.
+const MEASURED_KEYS: &[&str] = &[
+    "density",
+    "stretch",
+    "stretch_weft",
+    "shear",
+    "bending",
+    "bending_weft",
+    "stretch_curve",
+    "stretch_curve_weft",
+    "shear_curve",
+    "bending_curve",
+    "bending_curve_weft",
+    "stretch_law",
+    "quintic_strain",
+    "membrane",
+];
 
 #[derive(Debug, thiserror::Error)]
 pub enum PresetError {
@@ -40,14 +76,85 @@ const BUILT_IN: &[(&str, &str)] = &[
         "rubber-sheet.toml",
         include_str!("../fabrics/rubber-sheet.toml"),
     ),
+    (
+        "wang2011-11oz-black-denim.toml",
+        include_str!("../fabrics/wang2011-11oz-black-denim.toml"),
+    ),
+    (
+        "wang2011-camel-ponte-roma.toml",
+        include_str!("../fabrics/wang2011-camel-ponte-roma.toml"),
+    ),
+    (
+        "wang2011-gray-interlock.toml",
+        include_str!("../fabrics/wang2011-gray-interlock.toml"),
+    ),
+    (
+        "wang2011-ivory-rib-knit.toml",
+        include_str!("../fabrics/wang2011-ivory-rib-knit.toml"),
+    ),
+    (
+        "wang2011-navy-sparkle-sweat.toml",
+        include_str!("../fabrics/wang2011-navy-sparkle-sweat.toml"),
+    ),
+    (
+        "wang2011-pink-ribbon-brown.toml",
+        include_str!("../fabrics/wang2011-pink-ribbon-brown.toml"),
+    ),
+    (
+        "wang2011-royal-target.toml",
+        include_str!("../fabrics/wang2011-royal-target.toml"),
+    ),
+    (
+        "wang2011-tango-red-jet-set.toml",
+        include_str!("../fabrics/wang2011-tango-red-jet-set.toml"),
+    ),
+    (
+        "wang2011-white-dots-on-blk.toml",
+        include_str!("../fabrics/wang2011-white-dots-on-blk.toml"),
+    ),
+    (
+        "wang2011-white-swim-solid.toml",
+        include_str!("../fabrics/wang2011-white-swim-solid.toml"),
+    ),
 ];
 
 /// Parses one preset file's text; `file` names it in errors.
 pub fn parse(file: &str, text: &str) -> Result<Preset, PresetError> {
-    let preset: Preset = toml::from_str(text).map_err(|e| PresetError::Invalid {
+    let invalid = |message: String| PresetError::Invalid {
         file: file.into(),
-        message: e.to_string(),
-    })?;
+        message,
+    };
+    let measured = text
+        .parse::<toml::Table>()
+        .map(|t| t.contains_key("wang2011"))
+        .unwrap_or(false);
+    let preset: Preset = if measured {
+        let f: MeasuredFile = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        if let Some(key) = MEASURED_KEYS.iter().find(|k| f.material.contains_key(**k)) {
+            return Err(invalid(format!(
+                "material `{key}` comes from `[wang2011]`; remove it from `[material]`"
+            )));
+        }
+        // The data's parts over a neutral base, then the file's own keys over those.
+        let converted = f.wang2011.material(&Material {
+            bending_hysteresis: 0.0,
+            ..Material::cotton()
+        });
+        let mut table = toml::Table::try_from(&converted).map_err(|e| invalid(e.to_string()))?;
+        table.extend(f.material);
+        let material: Material = table
+            .try_into()
+            .map_err(|e: toml::de::Error| invalid(format!("[material]: {}", e.message())))?;
+        Preset {
+            name: f.name,
+            description: f.description,
+            source: f.source,
+            material,
+            wang2011: Some(f.wang2011),
+        }
+    } else {
+        toml::from_str(text).map_err(|e| invalid(e.to_string()))?
+    };
     preset
         .material
         .validate()
@@ -148,6 +255,19 @@ impl Preset {
             ("thickness", m.thickness, "m"),
         ];
         let mut out = format!("{}: {}\n", self.name, self.description);
+        for (name, curve) in [
+            ("stretch_curve", m.stretch_curve.is_some()),
+            ("stretch_curve_weft", m.stretch_curve_weft.is_some()),
+            ("shear_curve", m.shear_curve.is_some()),
+            ("bending_curve", m.bending_curve.is_some()),
+            ("bending_curve_weft", m.bending_curve_weft.is_some()),
+        ] {
+            if curve {
+                out += &format!(
+                    "  {name:<19} measured curve (the constants below are its initial slopes)\n"
+                );
+            }
+        }
         for (name, value, unit) in rows {
             out += &format!("  {name:<19} {value:>10.4e} {unit}\n");
         }
@@ -161,6 +281,11 @@ impl Preset {
         }
         if m.grain_angle != 0.0 {
             out += &format!("  {:<19} {:>10.1} °\n", "grain_angle", m.grain_angle);
+        }
+        if let Some(data) = &self.wang2011 {
+            for note in data.notes() {
+                out += &format!("  data: {note}\n");
+            }
         }
         out + &format!("  source: {}", self.source)
     }

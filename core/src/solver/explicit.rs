@@ -48,9 +48,14 @@ pub fn stable_step(model: &ClothModel) -> f64 {
     // Triangle conditions: K_ij = W″ g_i g_jᵀ with |g_i| ≤ |du_i| (+ |dv_i| for shear) at rest;
     // the quintic law's stiffness taken at its reference strain (4 E there).
     let te = &model.membrane;
-    let law = match te.tension {
-        crate::material::Tension::Linear => 1.0,
-        crate::material::Tension::Quintic { .. } => 4.0,
+    // A measured tensile curve: its steepest slope up to 30 % strain over its initial one.
+    let law = match (&te.stretch_curves, te.tension) {
+        (Some((w, f)), _) => [w, f]
+            .iter()
+            .map(|c| c.max_slope(0.3) / c.initial_slope().max(f64::MIN_POSITIVE))
+            .fold(1.0, f64::max),
+        (None, crate::material::Tension::Linear) => 1.0,
+        (None, crate::material::Tension::Quintic { .. }) => 4.0,
     };
     for t in 0..te.len() {
         let (du, dv) = (te.du[t].map(f64::abs), te.dv[t].map(f64::abs));
