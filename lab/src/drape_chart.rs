@@ -193,7 +193,7 @@ impl Plot for DrapePlot<'_> {
                     chart
                         .draw_series(std::iter::once(Text::new(
                             label,
-                            (x * 1.03, y + 1.0),
+                            (x * 1.03, y + 2.5),
                             ("sans-serif", 13).into_font().color(&colour),
                         )))
                         .map_err(e)?;
