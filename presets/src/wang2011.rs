@@ -70,17 +70,26 @@ impl Wang2011 {
     /// Tension per width (N/m) of a strip with free sides at strain `e` ≥ 0, pulled along u
     /// (`weft` false) or v.
     pub fn tension(&self, e: f64, weft: bool) -> f64 {
-        let k = self.coefficients(1.0 + e, if weft { 5 } else { 1 });
-        let (along, across) = if weft { (k[2], k[0]) } else { (k[0], k[2]) };
+        let (along, coupling, across) = self.strip(1.0 + e, weft);
         // Free sides: the cross Green strain −k₁ g / k_across, but a strip narrows at most to
         // 30 % of its width (a Poisson ratio above 1 at large strain would pass zero width).
         let g = e + 0.5 * e * e;
         let cross = if across > 0.0 {
-            (-k[1] * g / across).max(0.5 * (0.3f64 * 0.3 - 1.0))
+            (-coupling * g / across).max(0.5 * (0.3f64 * 0.3 - 1.0))
         } else {
             0.0
         };
-        (1.0 + e) * (along * g + k[1] * cross)
+        (1.0 + e) * (along * g + coupling * cross)
+    }
+
+    /// k along the pull, k₁, and k across it, at stretch `w` along u (or v for the weft).
+    fn strip(&self, w: f64, weft: bool) -> (f64, f64, f64) {
+        let k = self.coefficients(w, if weft { 5 } else { 1 });
+        if weft {
+            (k[2], k[1], k[0])
+        } else {
+            (k[0], k[1], k[2])
+        }
     }
 
     /// Shear force per length (N/m) under trellising by `phi` radians.
@@ -104,12 +113,6 @@ impl Wang2011 {
             .map(|j| self.rigidity(row, BENDING_CURVATURES[j]) * BENDING_CURVATURES[j])
             .collect();
         (1..5).find(|&j| m[j] < m[j - 1]).unwrap_or(5)
-    }
-
-    /// B(κ) with the falling samples dropped: beyond the last kept sample its rigidity holds.
-    pub fn kept_rigidity(&self, row: usize, k: f64) -> f64 {
-        let last = BENDING_CURVATURES[self.kept_samples(row) - 1];
-        self.rigidity(row, k.abs().min(last))
     }
 
     /// What weft keeps of this data, and what it dropped, in words.
@@ -174,15 +177,19 @@ impl Wang2011 {
         // last segment carries the held rigidity's slope.
         let mut curvatures = grid(&[(40.0, 0.5)]);
         curvatures.push(400.0);
-        let bending = |row: usize| BendingCurve {
-            moment: monotone(
-                curvatures
-                    .iter()
-                    .map(|&k| self.kept_rigidity(row, k) * k)
-                    .collect(),
-            ),
-            curvature: curvatures.clone(),
-            polynomial: Vec::new(),
+        // B(κ) with the falling samples dropped: beyond the last kept one its rigidity holds.
+        let bending = |row: usize| {
+            let last = BENDING_CURVATURES[self.kept_samples(row) - 1];
+            BendingCurve {
+                moment: monotone(
+                    curvatures
+                        .iter()
+                        .map(|&k| self.rigidity(row, k.min(last)) * k)
+                        .collect(),
+                ),
+                curvature: curvatures.clone(),
+                polynomial: Vec::new(),
+            }
         };
         let warp = tensile(false);
         let weft = tensile(true);
@@ -207,10 +214,9 @@ impl Wang2011 {
 
     /// The strip's modulus at zero strain, dT/dε (N/m).
     pub fn tension_modulus(&self, weft: bool) -> f64 {
-        let k = self.coefficients(1.0, if weft { 5 } else { 1 });
-        let (along, across) = if weft { (k[2], k[0]) } else { (k[0], k[2]) };
+        let (along, coupling, across) = self.strip(1.0, weft);
         if across > 0.0 {
-            along - k[1] * k[1] / across
+            along - coupling * coupling / across
         } else {
             along
         }
