@@ -254,8 +254,9 @@ fn an_unstable_bake_stops_with_frame_cause_and_remedy() {
 /// edges: the long test below) and closer to it than N = 20's (12 cm edges are too stiff to form
 /// cotton's folds). Which folds form is chaotic (a 0.1 mm waviness picks others), so the drape
 /// compared is the mean of three specimens, each with its own waviness
-/// (`demo::tablecloth_specimen`). Measured with speculative contacts (issue 16): 19.5 % (19.0 /
-/// 20.0 / 19.5) at N = 20, 14.3 % (12.8 / 15.1 / 14.9) at N = 40. Before them, when the
+/// (`demo::tablecloth_specimen`). Measured with fold friction (issue 19): 19.5 % (19.45 / 19.70
+/// / 19.30) at N = 20, 12.9 % (12.68 / 13.96 / 11.92) at N = 40; before it, with speculative
+/// contacts (issue 16), 19.5 % (19.0 / 20.0 / 19.5) and 14.3 % (12.8 / 15.1 / 14.9). Before them, when the
 /// tabletop's rim was met only after each solve and stretched the cloth there by 6 %, N = 40
 /// draped 16.0 % (15.6 / 15.4 / 17.1), 5.3 points off, and this test asked only that N = 20 and
 /// 40 agree within 5 points. With edge springs (`membrane = "edge-springs"`) 38.6 % and 25.0 %
@@ -376,7 +377,8 @@ fn meshes_split_to_one_edge_length_are_the_same_mesh() {
 /// to the 80-subdivision grid), drapes the same. On their own meshes they drape 19.5 / 14.3 /
 /// 10.7 % (N = 40 draped 16.0 % before issue 16's speculative contacts; the coarse meshes cannot
 /// form the folds). Three specimens each, at 4 substeps to keep
-/// it short: measured 10.33 / 9.71 / 9.85 % (single runs 9.5–11.1 %); at 16 substeps 10.50 /
+/// it short: measured 10.02 / 10.37 / 10.07 % with fold friction (before it 10.33 / 9.71 /
+/// 9.85 %, single runs 9.5–11.1 %); at 16 substeps (before) 10.50 /
 /// 10.86 / 10.74 % (`weft bench tablecloth --edge-length 0.03 --specimens 3`). At 4 substeps the
 /// hanging corners still swing at frame 100, so settling is left to the test above.
 #[test]

@@ -85,8 +85,9 @@ fn drape(name: &str, rings: usize, specimens: usize) -> f64 {
     r.drape_coefficient
 }
 
-/// The ordering, from one specimen each (the gaps, about 9 and 25 points, are several times a
-/// specimen's spread of 1–2 points): fails if bending rigidity or weight stops mattering.
+/// The ordering, from one specimen each (the gaps, about 11 and 24 points with fold friction:
+/// 49.7 / 60.8 / 85.0 %, are several times a specimen's spread of 1–2 points): fails if bending
+/// rigidity or weight stops mattering.
 #[test]
 fn the_cusick_drapemeter_orders_the_fabrics() {
     let (silk, cotton, denim) = (

@@ -28,7 +28,7 @@ use crate::scene::LoadedScene;
 /// The folder, inside a bake's output folder.
 pub const FOLDER: &str = ".weft-resume";
 /// Bumped when the checkpoint's layout changes.
-const LAYOUT: u32 = 1;
+const LAYOUT: u32 = 2;
 
 /// When a bake writes checkpoints.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -42,36 +42,22 @@ pub fn spring_energy(s: &Springs, i: usize, l: f64) -> f64 {
 
 /// Hinge `h`: forces on its four vertices, f_i = −τ ∂θ/∂x_i with the moment τ = dU/dθ
 /// (k (θ − θ₀) when linear), the gradient g, and the tangent stiffness d²U/dθ² for the
-/// Gauss–Newton stiffness K_ij = k g_i g_jᵀ. With plates, `angles` holds every hinge's
-/// θ − θ₀ (see `hinge_angles`) for the hinges that share its triangles; its own is taken at `x`.
+/// Gauss–Newton stiffness K_ij = k g_i g_jᵀ, and δ = θ − θ₀. With plates, `angles` holds every
+/// hinge's θ − θ₀ (see `hinge_angles`) for the hinges that share its triangles; its own is taken
+/// at `x`.
 #[inline]
-pub fn hinge(hs: &Hinges, i: usize, x: &[Vec3], angles: &[f64]) -> ([Vec3; 4], [Vec3; 4], f64) {
+pub fn hinge(
+    hs: &Hinges,
+    i: usize,
+    x: &[Vec3],
+    angles: &[f64],
+) -> ([Vec3; 4], [Vec3; 4], f64, f64) {
     let v = hs.v[i];
     let p = v.map(|j| x[j as usize]);
     let (theta, g) = hinge::angle_and_gradient(&p);
     let delta = hinge_excess(theta, hs.rest_angle[i]);
     let (tau, k) = hinge_law(hs, i, delta, angles);
-    (g.map(|gi| gi * -tau), g, k)
-}
-
-/// Hinge `i` as `hinge` does, but with its (moment, stiffness) taken from `moments` where that
-/// holds every hinge's (see `plate_moments`: all at the same positions, each plate evaluated once).
-#[inline]
-pub fn hinge_at(
-    hs: &Hinges,
-    i: usize,
-    x: &[Vec3],
-    angles: &[f64],
-    moments: &[(f64, f64)],
-) -> ([Vec3; 4], [Vec3; 4], f64) {
-    match moments.get(i) {
-        Some(&(tau, k)) => {
-            let p = hs.v[i].map(|j| x[j as usize]);
-            let (_, g) = hinge::angle_and_gradient(&p);
-            (g.map(|gi| gi * -tau), g, k)
-        }
-        None => hinge(hs, i, x, angles),
-    }
+    (g.map(|gi| gi * -tau), g, k, delta)
 }
 
 /// With plates, every hinge's (moment, stiffness) at `angles` as `hinge_law` gives them, each
@@ -366,6 +352,61 @@ pub fn membrane_energy(te: &TriangleElements, t: usize, c: Condition, value: f64
     }
 }
 
+/// Hinge `i`'s fold friction, a Jenkins element: a spring of stiffness k = M / δ_s in series
+/// with a slider that holds up to the friction moment M (bending hysteresis × edge length), in
+/// parallel with the elastic law. The slider sits at the fold's plastic angle `anchor`
+/// (`ClothState::fold_anchors`); with s = δ − anchor the moment is τ = k s while |s| ≤ δ_s
+/// (sticking) and M sign s beyond (slipping). Returns (τ, dτ/dδ); zero without friction.
+#[inline]
+pub fn fold_friction(hs: &Hinges, i: usize, delta: f64, anchor: f64) -> (f64, f64) {
+    let m = hs.hysteresis[i];
+    if m == 0.0 {
+        return (0.0, 0.0);
+    }
+    let (s, ds) = (delta - anchor, hs.stick_angle[i]);
+    if s.abs() <= ds {
+        (m * s / ds, m / ds)
+    } else {
+        (m * s.signum(), 0.0)
+    }
+}
+
+/// `fold_friction`'s energy (its spring's while sticking; it grows by M per radian of slip), J.
+#[inline]
+pub fn fold_friction_energy(hs: &Hinges, i: usize, delta: f64, anchor: f64) -> f64 {
+    let m = hs.hysteresis[i];
+    if m == 0.0 {
+        return 0.0;
+    }
+    let (s, ds) = ((delta - anchor).abs(), hs.stick_angle[i]);
+    if s <= ds {
+        0.5 * m * s * s / ds
+    } else {
+        m * (s - 0.5 * ds)
+    }
+}
+
+/// After a substep, each slider follows its fold as far as its spring lets it lag:
+/// anchor = clamp(anchor, δ − δ_s, δ + δ_s) at the substep's end positions `x` (the return map
+/// of rate-independent plasticity, Simo & Hughes 1998, with the step's own end state).
+pub fn slide_fold_anchors(hs: &Hinges, x: &[Vec3], anchors: &mut [f64]) {
+    anchors
+        .par_iter_mut()
+        .enumerate()
+        .with_min_len(1024)
+        .for_each(|(i, a)| {
+            if hs.hysteresis[i] > 0.0 {
+                let p = hs.v[i].map(|j| x[j as usize]);
+                let delta = hinge_excess(hinge::angle(&p), hs.rest_angle[i]);
+                let ds = hs.stick_angle[i];
+                // An exploded step (NaN positions) leaves the slider; the world stops the bake.
+                if delta.is_finite() {
+                    *a = a.clamp(delta - ds, delta + ds);
+                }
+            }
+        });
+}
+
 /// A hinge's angle away from its rest angle, the short way round (−π, π].
 #[inline]
 pub fn hinge_excess(theta: f64, rest: f64) -> f64 {
@@ -385,6 +426,106 @@ mod tests {
     use crate::material::{BendingCurve, Material, Membrane, ShearCurve, StretchLaw};
     use crate::mesh::grid;
     use crate::model::{BendingModel, ClothModel};
+
+    /// The fold friction's forces are minus the gradient of its energy on a bent grid with its
+    /// sliders set off (sticking with a moment, slipping either way); it holds up to M = HB l
+    /// and no more; the slider follows a fold only past δ_s; and a fold bent to and fro through
+    /// a closed loop dissipates 4 M (Δ − δ_s) per cycle, the area of the Jenkins loop.
+    #[test]
+    fn fold_friction_is_a_jenkins_element() {
+        let mut mesh = grid(0.3, 4, 0.0);
+        for p in &mut mesh.positions {
+            p.y = 0.2 * (6.0 * p.x).sin() * (4.0 * p.z).cos();
+        }
+        let material = Material {
+            bending_hysteresis: 1e-3,
+            ..Material::cotton()
+        };
+        let model = ClothModel::new(&mesh, &material, &[], BendingModel::Hinges).unwrap();
+        let hs = &model.hinges;
+        let n = model.particle_count();
+        let x: Vec<Vec3> = (0..n)
+            .map(|i| mesh.positions[i] + Vec3::new(0.0, 0.01 * (i as f64).sin(), 0.0))
+            .collect();
+        let offsets = [0.0, 0.5, -0.7, 3.0, -2.5];
+        let delta = |x: &[Vec3], i: usize| {
+            hinge_excess(
+                hinge::angle(&hs.v[i].map(|j| x[j as usize])),
+                hs.rest_angle[i],
+            )
+        };
+        // Sliders placed relative to where each fold is now.
+        let anchors: Vec<f64> = (0..hs.v.len())
+            .map(|i| delta(&x, i) - offsets[i % 5] * hs.stick_angle[i])
+            .collect();
+        let energy = |x: &[Vec3]| -> f64 {
+            (0..hs.v.len())
+                .map(|i| fold_friction_energy(hs, i, delta(x, i), anchors[i]))
+                .sum()
+        };
+        let mut f = vec![Vec3::zeros(); n];
+        forces::fold_friction(&model, &x, &anchors, &mut f);
+        let eps = 1e-7;
+        for i in [0, 6, 12, 17, 24] {
+            for k in 0..3 {
+                let mut y = x.clone();
+                y[i][k] += eps;
+                let plus = energy(&y);
+                y[i][k] -= 2.0 * eps;
+                let fd = -(plus - energy(&y)) / (2.0 * eps);
+                assert!(
+                    (fd - f[i][k]).abs() < 1e-6 * (1.0 + f[i].norm()) * 1e-3,
+                    "particle {i} axis {k}: −∂E/∂x {fd:e}, force {:e}",
+                    f[i][k]
+                );
+            }
+        }
+        assert!(
+            f.iter().any(|v| v.norm() > 1e-5),
+            "no friction force at all"
+        );
+        let m = hs.hysteresis[0];
+        let ds = hs.stick_angle[0];
+        let mut slid = anchors.clone();
+        slide_fold_anchors(hs, &x, &mut slid);
+        for i in 0..hs.v.len() {
+            let o: f64 = offsets[i % 5];
+            let expect = delta(&x, i) - o.clamp(-1.0, 1.0) * hs.stick_angle[i];
+            assert!(
+                (slid[i] - expect).abs() < 1e-12,
+                "hinge {i} (offset {o} δ_s): slider at {} rad, expected {expect}",
+                slid[i]
+            );
+        }
+        for (s, expect) in [(0.5, 0.5 * m), (-0.7, -0.7 * m), (3.0, m), (-2.5, -m)] {
+            let (tau, k) = fold_friction(hs, 0, s * ds, 0.0);
+            assert!((tau - expect).abs() < 1e-12 * m, "at {s} δ_s: τ = {tau}");
+            assert_eq!(k, if s.abs() <= 1.0 { m / ds } else { 0.0 });
+        }
+        // A loop: the fold goes to +Δ, back to −Δ, and to +Δ again, in small steps; the work
+        // done on the friction over the last full cycle is what it dissipates.
+        let big = 5.0 * ds;
+        let (mut anchor, mut work, mut d) = (0.0, 0.0, 0.0);
+        let path: Vec<f64> = (0..=400)
+            .map(|k| big * (k as f64 / 400.0 * 4.0 * std::f64::consts::PI).sin())
+            .collect();
+        let mut cycle = 0.0;
+        for (k, &next) in path.iter().enumerate() {
+            let tau = fold_friction(hs, 0, 0.5 * (d + next), anchor).0;
+            work += tau * (next - d);
+            d = next;
+            anchor = f64::clamp(anchor, d - ds, d + ds);
+            if k == 200 {
+                cycle = work;
+            }
+        }
+        let loop_area = 4.0 * m * (big - ds);
+        assert!(
+            ((work - cycle) - loop_area).abs() < 0.02 * loop_area,
+            "one cycle dissipates {} J, the loop's area is {loop_area} J",
+            work - cycle
+        );
+    }
 
     /// Every law's forces are minus the gradient of its energy: linear edge springs, linear
     /// triangles, the quintic law, and measured bending and shear curves, with hinges and with

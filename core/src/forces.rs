@@ -34,7 +34,7 @@ pub fn elastic_with(
         }
     }
     for i in 0..model.hinges.v.len() {
-        let (fh, g, k) = elements::hinge(&model.hinges, i, x, angles);
+        let (fh, g, k, _) = elements::hinge(&model.hinges, i, x, angles);
         let vs = model.hinges.v[i].map(|j| j as usize);
         let rate: f64 = (0..4).map(|a| g[a].dot(&v[vs[a]])).sum();
         for a in 0..4 {
@@ -50,6 +50,24 @@ pub fn elastic_with(
             for a in 0..3 {
                 f[vs[a]] += fs[a] - g[a] * (beta * k * rate);
             }
+        }
+    }
+}
+
+/// Adds each hinge's fold friction at `x` with its slider at `anchors` (`elements::fold_friction`):
+/// f_i = −τ_f ∂θ/∂x_i.
+pub fn fold_friction(model: &ClothModel, x: &[Vec3], anchors: &[f64], f: &mut [Vec3]) {
+    let hs = &model.hinges;
+    for i in 0..hs.v.len() {
+        if hs.hysteresis[i] == 0.0 {
+            continue;
+        }
+        let vs = hs.v[i].map(|j| j as usize);
+        let (theta, g) = crate::hinge::angle_and_gradient(&vs.map(|j| x[j]));
+        let delta = elements::hinge_excess(theta, hs.rest_angle[i]);
+        let tau = elements::fold_friction(hs, i, delta, anchors[i]).0;
+        for a in 0..4 {
+            f[vs[a]] -= g[a] * tau;
         }
     }
 }
@@ -159,7 +177,7 @@ pub fn stiffness_times(model: &ClothModel, x: &[Vec3], v: &[Vec3], out: &mut [Ve
         }
     }
     for i in 0..model.hinges.v.len() {
-        let (_, g, k) = elements::hinge(&model.hinges, i, x, &angles);
+        let (_, g, k, _) = elements::hinge(&model.hinges, i, x, &angles);
         let vs = model.hinges.v[i].map(|j| j as usize);
         let rate: f64 = (0..4).map(|a| g[a].dot(&v[vs[a]])).sum();
         for a in 0..4 {

@@ -17,8 +17,9 @@ pub struct Material {
     /// Bending rigidity per unit width, N·m (moment per width per curvature).
     pub bending: f64,
     /// Bending hysteresis per unit width, N·m/m (Kawabata's HB, half the width of the moment–
-    /// curvature loop): a rate-independent friction moment that opposes any change of a fold.
-    /// It is the fabric's own internal friction (yarns rubbing) and what lets folds settle.
+    /// curvature loop): a rate-independent friction moment that opposes any change of a fold,
+    /// and holds a fold that less than it would change (`elements::fold_friction`). It is the
+    /// fabric's own internal friction (yarns rubbing) and what lets folds settle.
     #[serde(default)]
     pub bending_hysteresis: f64,
     /// Stiffness-proportional (Rayleigh) damping of the fabric's internal friction, s:

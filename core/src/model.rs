@@ -68,8 +68,11 @@ pub struct Hinges {
     pub v: Vec<[u32; 4]>,
     pub rest_angle: Vec<f64>,
     pub stiffness: Vec<f64>,
-    /// Friction moment opposing the fold's rate: bending hysteresis × edge length, N·m.
+    /// Fold friction (`elements::fold_friction`): the moment its slider holds, bending
+    /// hysteresis × edge length, N·m,
     pub hysteresis: Vec<f64>,
+    /// and the angle its spring takes to reach it, δ_s = κ_s A / l (`STICK_CURVATURE`), rad.
+    pub stick_angle: Vec<f64>,
     pub law: Option<HingeLaw>,
     /// With `BendingModel::ShapeOperator`: the plates whose energy the hinges' angles make.
     pub plates: Option<Plates>,
@@ -91,6 +94,21 @@ pub struct Plates {
     pub weft: Curve,
     /// Twist rigidity, N·m: the mean of the warp's and the weft's initial rigidities.
     pub twist: f64,
+}
+
+/// The change of curvature over which a held fold's friction builds up to its full moment, 1/m
+/// (the Jenkins element's spring, `elements::fold_friction`). Small against the curvatures a
+/// drape bends to (1/c, 30–100 m⁻¹ for a bending length c of 1–3 cm), so that a fold held by
+/// friction stays where it is within a fraction of a percent, as a rigid stick would
+/// (`references::hysteresis_cantilever`); as a curvature, not an angle, it means the same at
+/// any resolution.
+pub const STICK_CURVATURE: f64 = 0.5;
+
+impl Hinges {
+    /// Whether any hinge has fold friction.
+    pub fn have_friction(&self) -> bool {
+        self.hysteresis.iter().any(|&m| m > 0.0)
+    }
 }
 
 /// Marks an edge without a hinge (on the boundary).
@@ -274,6 +292,7 @@ impl ClothModel {
                 hinges.rest_angle.push(hinge::angle(&p));
                 hinges.stiffness.push(2.0 * bending * l * l / areas);
                 hinges.hysteresis.push(material.bending_hysteresis * l);
+                hinges.stick_angle.push(STICK_CURVATURE * areas / l);
                 scale.push(l / areas);
                 hinge_area.push(2.0 * areas);
                 warp_share.push(1.0 - cos * cos);

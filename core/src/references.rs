@@ -445,8 +445,9 @@ pub fn hysteresis_cantilever_model(segments: usize, hb: f64) -> (TriMesh, ClothM
 /// elastica's 12.4 cm (at 10 segments).
 const HYSTERESIS: f64 = 0.005;
 
-/// Frames over which `hysteresis_cantilever` ramps gravity up (2 s).
-const RAMP_FRAMES: usize = 50;
+/// Frames over which `hysteresis_cantilever` ramps gravity up (4 s: over 2 s the strip
+/// overshoots a little, and friction holds the overshoot, 0.6–0.8 % further down).
+const RAMP_FRAMES: usize = 100;
 
 /// How far the free end (the last column) has dropped, m.
 fn tip_drop(mesh: &TriMesh, w: &World) -> f64 {

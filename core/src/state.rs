@@ -7,6 +7,9 @@ use crate::Vec3;
 pub struct ClothState {
     pub positions: Vec<Vec3>,
     pub velocities: Vec<Vec3>,
+    /// Each hinge's plastic fold angle, where its friction's slider sits
+    /// (`elements::fold_friction`), rad: what a fold held by friction keeps.
+    pub fold_anchors: Vec<f64>,
 }
 
 impl ClothState {
@@ -15,6 +18,7 @@ impl ClothState {
         ClothState {
             positions: model.rest_positions.clone(),
             velocities: vec![Vec3::zeros(); model.particle_count()],
+            fold_anchors: vec![0.0; model.hinges.v.len()],
         }
     }
 

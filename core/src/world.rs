@@ -32,6 +32,14 @@ impl Cloth {
         if let Some(sc) = &mut self.self_collision {
             stats.self_collision_pairs += sc.resolve(&self.model, &mut self.state);
         }
+        if self.model.hinges.have_friction() {
+            let s = &mut self.state;
+            crate::elements::slide_fold_anchors(
+                &self.model.hinges,
+                &s.positions,
+                &mut s.fold_anchors,
+            );
+        }
     }
 }
 
@@ -210,6 +218,7 @@ pub struct ClothCheckpoint {
     pub name: String,
     pub positions: Vec<[f64; 3]>,
     pub velocities: Vec<[f64; 3]>,
+    pub fold_anchors: Vec<f64>,
     pub solver: crate::solver::Carried,
     pub self_collision_pairs: Option<usize>,
 }
@@ -387,6 +396,10 @@ impl World {
             &cloth.state.velocities,
             &mut self.elastic_scratch,
         );
+        if cloth.model.hinges.have_friction() {
+            let (x, anchors) = (&cloth.state.positions, &cloth.state.fold_anchors);
+            crate::forces::fold_friction(&cloth.model, x, anchors, &mut self.elastic_scratch);
+        }
         let mut r = self.reactions.lock().unwrap();
         for a in self.attachments.iter_mut().filter(|a| a.cloth == k) {
             let i = a.particle;
@@ -441,6 +454,7 @@ impl World {
                     name: c.name.clone(),
                     positions: arrays(&c.state.positions),
                     velocities: arrays(&c.state.velocities),
+                    fold_anchors: c.state.fold_anchors.clone(),
                     solver,
                     self_collision_pairs: c.self_collision.as_ref().map(|s| s.pairs),
                 })
@@ -486,6 +500,7 @@ impl World {
             if cloth.name != saved.name
                 || saved.positions.len() != cloth.state.positions.len()
                 || saved.velocities.len() != cloth.state.velocities.len()
+                || saved.fold_anchors.len() != cloth.state.fold_anchors.len()
             {
                 return differs("cloths");
             }
@@ -502,6 +517,7 @@ impl World {
             for (v, s) in cloth.state.velocities.iter_mut().zip(&saved.velocities) {
                 *v = Vec3::from(*s);
             }
+            cloth.state.fold_anchors.clone_from(&saved.fold_anchors);
             cloth.solver.restore(&saved.solver);
             if let (Some(sc), Some(pairs)) = (&mut cloth.self_collision, saved.self_collision_pairs)
             {

@@ -97,6 +97,9 @@ impl Solver for ExplicitEuler {
             *f = env.gravity * *m;
         }
         forces::elastic_with(model, x, v, &mut self.force, &mut self.angles);
+        if model.hinges.have_friction() {
+            forces::fold_friction(model, x, &state.fold_anchors, &mut self.force);
+        }
         let air = env.air.acts();
         if air {
             forces::air_drag(&env.air, model, x, v, &mut self.drag);

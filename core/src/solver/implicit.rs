@@ -24,8 +24,12 @@ use crate::state::ClothState;
 use crate::Vec3;
 use crate::{elements, forces};
 
-/// Fold rate below which bending hysteresis acts as sticking, rad/s.
-const STICK_RATE: f64 = 1e-2;
+/// The velocity error (mass-weighted RMS, m/s) below which CG stops whatever its relative
+/// tolerance asks: the preconditioned residual rᵀ P r ≈ Σ mᵢ |δvᵢ|² of the error δv. A cloth at
+/// rest (a fold held by friction, a settled drape) has a right-hand side near zero, and solving
+/// that to a relative tolerance chases rounding: the denim drapemeter took 3.5 times the CG
+/// iterations without it, for the same drape to 0.001 points.
+const VELOCITY_FLOOR: f64 = 1e-6;
 /// Extra solves a substep may take for contacts its step runs into.
 const CONTACT_PASSES: usize = 2;
 /// A contact the step runs into deeper than this fraction of the shortest edge gets another
@@ -271,9 +275,10 @@ impl ImplicitEuler {
             });
     }
 
-    /// The system's elastic, bending-friction, gravity and mass parts at positions `x`: into
-    /// `rhs`, h (f(x) + M g) − h φ K u − h c g (g·u) (the friction of each hinge at the velocity
-    /// u), and into `values`, A = M + s K + h c g gᵀ, with s = ½h² + hβ. Every element is
+    /// The system's elastic, fold-friction, gravity and mass parts at positions `x`: into
+    /// `rhs`, h (f(x) + M g) − h φ K u − h (φ − β) K_f u, and into `values`,
+    /// A = M + s K + ½h² K_f, with s = ½h² + hβ (K_f the fold friction's springs, which the
+    /// Rayleigh damping leaves out: a sticking fold holds, it does not creep). Every element is
     /// evaluated in parallel into its own slots, then each particle and each block sums what its
     /// elements left, in a fixed order (deterministic at any thread count).
     #[allow(clippy::too_many_arguments)]
@@ -282,7 +287,7 @@ impl ImplicitEuler {
         model: &ClothModel,
         x: &[Vec3],
         u: &[Vec3],
-        v0: &[Vec3],
+        anchors: &[f64],
         phi: f64,
         h: f64,
         scale: f64,
@@ -300,7 +305,7 @@ impl ImplicitEuler {
                 *r = (fa - ke * (u[a] - u[b]) * phi) * h;
                 *block = ke * scale;
             });
-        let hs = &model.hinges;
+        let (hs, beta) = (&model.hinges, model.material.damping);
         elements::hinge_geometry(hs, x, &mut self.hinge_grad, &mut self.angles);
         elements::plate_moments(hs, &self.angles, &mut self.moments);
         let (angles, moments, grads) = (&self.angles, &self.moments, &self.hinge_grad);
@@ -316,16 +321,10 @@ impl ImplicitEuler {
                 };
                 let gi = &grads[i];
                 let v = hs.v[i].map(|j| j as usize);
-                let rate = |vel: &[Vec3]| (0..4).map(|a| gi[a].dot(&vel[v[a]])).sum::<f64>();
-                // Bending hysteresis: a friction moment M = HB l opposing the fold's rate
-                // θ̇ = Σ gᵢ·vᵢ, regularised like contact friction: c = M / max(|θ̇₀|, θ̇_stick).
-                let c = if hs.hysteresis[i] > 0.0 {
-                    hs.hysteresis[i] / rate(v0).abs().max(STICK_RATE)
-                } else {
-                    0.0
-                };
-                *sigma = tau + (phi * k + c) * rate(u);
-                *mu = scale * k + h * c;
+                let rate: f64 = (0..4).map(|a| gi[a].dot(&u[v[a]])).sum();
+                let (tf, kf) = elements::fold_friction(hs, i, angles[i], anchors[i]);
+                *sigma = tau + tf + (phi * k + (phi - beta) * kf) * rate;
+                *mu = scale * k + (scale - h * beta) * kf;
             });
         // The membrane triangles: K_ab = W″ g_a g_bᵀ (+ the stretched yarn's transverse part)
         // summed over each triangle's conditions.
@@ -507,7 +506,7 @@ impl Solver for ImplicitEuler {
     ) -> StepStats {
         let beta = model.material.damping;
         let g = env.gravity;
-        let (x0, v0) = (&state.positions, &state.velocities);
+        let (x0, v0, anchors) = (&state.positions, &state.velocities, &state.fold_anchors);
         self.contacts
             .find_ahead(env.colliders, model, x0, Some((v0, env.gravity, h)));
         let air = env.air.acts();
@@ -539,7 +538,7 @@ impl Solver for ImplicitEuler {
                 first = newton == 0;
                 if first {
                     // rhs = h (f + M g) − h (β + h) K v₀.
-                    self.assemble(model, x0, v0, v0, beta + h, h, scale, &g);
+                    self.assemble(model, x0, v0, anchors, beta + h, h, scale, &g);
                 } else {
                     // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀).
                     self.predict(model, x0, v0, h);
@@ -547,7 +546,7 @@ impl Solver for ImplicitEuler {
                         std::mem::take(&mut self.x1),
                         std::mem::take(&mut self.velocity),
                     );
-                    self.assemble(model, &x1, &v1, v0, beta, h, scale, &g);
+                    self.assemble(model, &x1, &v1, anchors, beta, h, scale, &g);
                     (self.x1, self.velocity) = (x1, v1);
                     self.rhs
                         .par_iter_mut()
@@ -640,8 +639,12 @@ impl Solver for ImplicitEuler {
             }
             // A solve redone for contacts that joined is a local correction: it needs the
             // residual only as small as the first solve left it (inexact Newton), not smaller
-            // by `tolerance` again.
-            let floor = if redo { first_target } else { 0.0 };
+            // by `tolerance` again. Any solve may stop at `VELOCITY_FLOOR`.
+            let floor = if redo {
+                first_target
+            } else {
+                VELOCITY_FLOOR * VELOCITY_FLOOR * model.total_mass()
+            };
             let (its, target) = self.solve(&model.pinned, floor);
             iterations += its;
             if first && !redo {
@@ -712,7 +715,6 @@ fn copy_into<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::forces;
     use crate::solver::fixtures::curved_cases;
 
     /// The path contacts behind the speculative ones: a strip 1 m long, stretched by 10 %, whose
@@ -791,7 +793,7 @@ mod tests {
             let n = m.particle_count();
             let zero = vec![Vec3::zeros(); n];
             let mut solver = ImplicitEuler::new(m, 1e-3, 100, 1, 1e-3);
-            solver.assemble(m, x, &zero, &zero, 0.0, 1.0, 1.0, &Vec3::zeros());
+            solver.assemble(m, x, &zero, &case.anchors, 0.0, 1.0, 1.0, &Vec3::zeros());
             let dir: Vec<Vec3> = (0..n)
                 .map(|i| {
                     let t = i as f64;
@@ -803,9 +805,7 @@ mod tests {
             let kv: Vec<Vec3> = (0..n).map(|i| av[i] - dir[i] * m.lumped_mass[i]).collect();
             let force_at = |step: f64| {
                 let y: Vec<Vec3> = x.iter().zip(&dir).map(|(x, d)| x + d * step).collect();
-                let mut f = vec![Vec3::zeros(); n];
-                forces::elastic(m, &y, &zero, &mut f);
-                f
+                case.force(&y)
             };
             let eps = 1e-7;
             let (fp, fm) = (force_at(eps), force_at(-eps));

@@ -456,14 +456,28 @@ pub(crate) mod fixtures {
         pub x: Vec<Vec3>,
         /// Bending by plates in the card-like material, where the plate's block is a majorant.
         pub plates: bool,
+        /// The folds' friction sliders, where the hinges are (sticking, with no moment yet: a
+        /// moment's τ ∂²θ/∂x² is a dropped term).
+        pub anchors: Vec<f64>,
+    }
+
+    impl Case {
+        /// The elastic and fold-friction force at `y`, no damping.
+        pub fn force(&self, y: &[Vec3]) -> Vec<Vec3> {
+            let n = self.model.particle_count();
+            let mut f = vec![Vec3::zeros(); n];
+            crate::forces::elastic(&self.model, y, &vec![Vec3::zeros(); n], &mut f);
+            crate::forces::fold_friction(&self.model, y, &self.anchors, &mut f);
+            f
+        }
     }
 
     /// A 5 × 5 grid bent into a quarter cylinder (its hinges have rest angles), at 1.01 × its
     /// rest positions: a uniform scale keeps every angle (hinge moments zero), stretches every
     /// yarn (the transverse parts live) and keeps the yarns orthogonal (no shear force). For
     /// edge springs and triangles, hinges and plates, in cotton and in a card-like plate (stiff
-    /// in bending, soft in stretch, so bending carries the normal stiffness); no hysteresis or
-    /// damping.
+    /// in bending, soft in stretch, so bending carries the normal stiffness); with fold friction
+    /// (sticking: its springs add to the bending stiffness), no damping.
     pub(crate) fn curved_cases() -> Vec<Case> {
         let mut mesh = grid(0.4, 5, 0.0);
         let r = 0.4 / std::f64::consts::FRAC_PI_2;
@@ -483,17 +497,19 @@ pub(crate) mod fixtures {
                 for bending in [BendingModel::Hinges, BendingModel::ShapeOperator] {
                     let material = Material {
                         membrane,
-                        bending_hysteresis: 0.0,
+                        bending_hysteresis: 0.1 * base.bending,
                         damping: 0.0,
                         ..base.clone()
                     };
                     let model = ClothModel::new(&mesh, &material, &[], bending).unwrap();
                     let x = model.rest_positions.iter().map(|p| p * 1.01).collect();
+                    let anchors = vec![0.0; model.hinges.v.len()];
                     cases.push(Case {
                         label: format!("{membrane:?}, {bending:?}, {name}"),
                         model,
                         x,
                         plates: bending == BendingModel::ShapeOperator && name == "card",
+                        anchors,
                     });
                 }
             }

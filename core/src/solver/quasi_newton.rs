@@ -7,8 +7,9 @@
 //!
 //! f the elastic forces of every element (membrane, plates or hinges, springs, nonlinear curves),
 //! D the dissipation frozen at the substep's start as `implicit` linearises it there (Rayleigh
-//! β K_e(x₀), bending hysteresis c = M / max(|θ̇₀|, θ̇_stick), the air's drag). Frozen, every term
-//! is the gradient of a potential, so the merit Φ(x) = (1/h²)|x − y|²_M + E(x) + Σ c (κa²/2h − r₀a)
+//! β K_e(x₀), the air's drag). Frozen, every term is the gradient of a potential, so the merit
+//! Φ(x) = (1/h²)|x − y|²_M + E(x) + Σ c (κa²/2h − r₀a), E with the folds' friction
+//! (`elements::fold_friction`, sliders held where the substep began),
 //! guards each step (Armijo backtracking, and a trust region of half an edge).
 //!
 //! Directions are L-BFGS's, with a constant initial Hessian factored once per step length
@@ -60,8 +61,6 @@ const CHUNK: usize = 1024;
 /// Armijo's sufficient decrease, and the most halvings of a step.
 const ARMIJO: f64 = 1e-4;
 const HALVINGS: usize = 12;
-/// Fold rate below which bending hysteresis acts as sticking, rad/s (as in `implicit`).
-const STICK_RATE: f64 = 1e-2;
 /// Curvature pairs L-BFGS keeps.
 const HISTORY: usize = 6;
 /// How far past the gap a particle still counts as touching, m (parry measures in f32: 0.1 µm
@@ -251,6 +250,8 @@ pub struct QuasiNewton {
     hinge_f: Vec<[Vec3; 4]>,
     hinge_energy: Vec<f64>,
     hinge_damp: Vec<Frozen<4>>,
+    /// The folds' friction sliders at the substep's start (`ClothState::fold_anchors`).
+    anchors: Vec<f64>,
     drag: Vec<forces::Drag>,
     // Per-particle scratch.
     y: Vec<Vec3>,
@@ -339,6 +340,7 @@ impl QuasiNewton {
             hinge_f: vec![[Vec3::zeros(); 4]; hinge_count],
             hinge_energy: vec![0.0; hinge_count],
             hinge_damp: vec![Frozen::default(); hinge_count],
+            anchors: vec![0.0; hinge_count],
             drag: vec![Default::default(); n],
             y: zeros(),
             x: zeros(),
@@ -400,8 +402,8 @@ impl QuasiNewton {
     }
 
     /// Freezes the dissipative terms at the substep's start (x₀, v₀), as `implicit` linearises
-    /// them there: each element's Rayleigh damping β K_e(x₀) and each hinge's hysteresis
-    /// c = M / max(|θ̇₀|, θ̇_stick), with their gradient directions and rates r₀ = g₀·v₀. Frozen,
+    /// them there: each element's Rayleigh damping β K_e(x₀), with its gradient directions and
+    /// rates r₀ = g₀·v₀. Frozen,
     /// each is the gradient of a quadratic in x, so the whole step is a minimisation with a merit
     /// function for the line search.
     fn freeze(&mut self, model: &ClothModel, x0: &[Vec3], v0: &[Vec3]) {
@@ -431,18 +433,7 @@ impl QuasiNewton {
                 };
                 let g = grads[i];
                 let r0: f64 = (0..4).map(|a| g[a].dot(&v0[hs.v[i][a] as usize])).sum();
-                // Bending hysteresis: a friction moment M = HB l opposing the fold's rate,
-                // regularised like contact friction (as in `implicit`).
-                let c = if hs.hysteresis[i] > 0.0 {
-                    hs.hysteresis[i] / r0.abs().max(STICK_RATE)
-                } else {
-                    0.0
-                };
-                *d = Frozen {
-                    g,
-                    c: beta * k + c,
-                    r0,
-                };
+                *d = Frozen { g, c: beta * k, r0 };
             });
         self.angles = angles;
         let te = &model.membrane;
@@ -489,7 +480,7 @@ impl QuasiNewton {
         elements::hinge_geometry(hs, x, &mut self.hinge_grad, &mut self.angles);
         elements::plate_moments(hs, &self.angles, &mut self.moments);
         let (angles, moments, grads) = (&self.angles, &self.moments, &self.hinge_grad);
-        let hinge_damp = &self.hinge_damp;
+        let (hinge_damp, anchors) = (&self.hinge_damp, &self.anchors);
         let plates = hs.plates.is_some();
         self.hinge_f
             .par_iter_mut()
@@ -500,7 +491,7 @@ impl QuasiNewton {
                 let tau = match moments.get(i) {
                     Some(&m) => m.0,
                     None => elements::hinge_law(hs, i, angles[i], angles).0,
-                };
+                } + elements::fold_friction(hs, i, angles[i], anchors[i]).0;
                 let d = &hinge_damp[i];
                 let v = hs.v[i].map(|j| j as usize);
                 let a: f64 = (0..4).map(|k| d.g[k].dot(&(x[v[k]] - x0[v[k]]))).sum();
@@ -511,7 +502,7 @@ impl QuasiNewton {
                     0.0
                 } else {
                     elements::hinge_energy(hs, i, angles[i])
-                };
+                } + elements::fold_friction_energy(hs, i, angles[i], anchors[i]);
                 *energy = elastic + d.c * (0.5 * KAPPA * a * a / h - (KAPPA - 1.0) * d.r0 * a);
             });
         let te = &model.membrane;
@@ -867,9 +858,11 @@ fn laplacian(model: &ClothModel, in_plane: bool) -> Vec<(u32, u32, f64)> {
         let (_, g) = hinge::angle_and_gradient(&p);
         let n = g[2].try_normalize(1e-12).unwrap_or(Vec3::y());
         let s = g.map(|gi| gi.dot(&n));
+        // With the fold friction's spring, stiff while the fold sticks (as it mostly does).
+        let k = hs.stiffness[i] + elements::fold_friction(hs, i, 0.0, 0.0).1;
         for a in 0..4 {
             for b in 0..=a {
-                add(v[a], v[b], hs.stiffness[i] * s[a] * s[b]);
+                add(v[a], v[b], k * s[a] * s[b]);
             }
         }
     }
@@ -914,6 +907,7 @@ impl Solver for QuasiNewton {
             forces::air_drag(&env.air, model, x0, v0, &mut self.drag);
         }
         self.freeze(model, x0, v0);
+        self.anchors.copy_from_slice(&state.fold_anchors);
         self.normal.iter_mut().for_each(|n| *n = Vec3::zeros());
         for t in &model.triangles {
             let [a, b, c] = t.map(|i| i as usize);

@@ -21,8 +21,6 @@ use crate::sparse::{Block, Lists, MIN_PAR_LEN};
 use crate::state::ClothState;
 use crate::Vec3;
 
-/// Fold rate below which bending hysteresis acts as sticking, rad/s (as in the implicit solver).
-const STICK_RATE: f64 = 1e-2;
 /// Spectral-radius estimate of the Chebyshev acceleration. Measured on a hanging strip (64
 /// substeps × 50 sweeps): 0.9 settles it in 43 frames instead of 168, to the same elongation.
 const CHEBYSHEV_RHO: f64 = 0.9;
@@ -89,8 +87,6 @@ pub struct VertexBlockDescent {
     previous: Vec<Vec3>,
     /// Air drag coefficient, normal and the wind along it per particle, from v₀.
     drag: Vec<forces::Drag>,
-    /// Fold rate of each hinge at the start of the substep (for hysteresis), rad/s.
-    hinge_rate: Vec<f64>,
     /// Every hinge's angle at the start of the colour at hand (for plates).
     angles: Vec<f64>,
     /// Edge-contact force and Hessian gathered per particle for the colour at hand.
@@ -129,7 +125,6 @@ impl VertexBlockDescent {
             inertia_target: vec![Vec3::zeros(); n],
             previous: vec![Vec3::zeros(); n],
             drag: vec![Default::default(); n],
-            hinge_rate: vec![0.0; model.hinges.v.len()],
             angles: Vec::with_capacity(model.hinges.v.len()),
             extra_force: vec![Vec3::zeros(); n],
             extra_hessian: vec![Block::zeros(); n],
@@ -145,8 +140,16 @@ impl VertexBlockDescent {
         }
     }
 
-    /// Force and Hessian block of vertex `i` at positions `x` (its Newton step is H⁻¹ f).
-    fn local_system(&self, model: &ClothModel, i: usize, x: &[Vec3], h: f64) -> (Vec3, Block) {
+    /// Force and Hessian block of vertex `i` at positions `x` (its Newton step is H⁻¹ f), the
+    /// folds' friction sliders at `anchors`.
+    fn local_system(
+        &self,
+        model: &ClothModel,
+        i: usize,
+        x: &[Vec3],
+        anchors: &[f64],
+        h: f64,
+    ) -> (Vec3, Block) {
         let m = model.lumped_mass[i];
         let x0 = &self.previous;
         let beta_h = model.material.damping / h;
@@ -168,16 +171,16 @@ impl VertexBlockDescent {
         }
         for &(e, k) in self.hinges.of(i) {
             let e = e as usize;
-            let (fh, g, kh) = elements::hinge(&model.hinges, e, x, &self.angles);
+            let (fh, g, kh, delta) = elements::hinge(&model.hinges, e, x, &self.angles);
             let vs = model.hinges.v[e];
             let moved: f64 = (0..4)
                 .map(|a| g[a].dot(&(x[vs[a] as usize] - x0[vs[a] as usize])))
                 .sum();
-            // Hysteresis as a regularised friction on the fold rate, lagged like contact friction.
-            let c = model.hinges.hysteresis[e] / self.hinge_rate[e].abs().max(STICK_RATE);
+            // Fold friction (undamped: a sticking fold holds, it does not creep).
+            let (tf, kf) = elements::fold_friction(&model.hinges, e, delta, anchors[e]);
             let k = k as usize;
-            f += fh[k] - g[k] * (moved * (kh * beta_h + c / h));
-            hess += g[k] * g[k].transpose() * (kh * (1.0 + beta_h) + c / h);
+            f += fh[k] - g[k] * (moved * kh * beta_h + tf);
+            hess += g[k] * g[k].transpose() * (kh * (1.0 + beta_h) + kf);
         }
         let te = &model.membrane;
         for &(e, k) in self.triangles.of(i) {
@@ -284,11 +287,6 @@ impl Solver for VertexBlockDescent {
         } else {
             self.drag.iter_mut().for_each(|d| *d = Default::default());
         }
-        for (e, rate) in self.hinge_rate.iter_mut().enumerate() {
-            let vs = model.hinges.v[e];
-            let (_, g) = crate::hinge::angle_and_gradient(&vs.map(|j| x0[j as usize]));
-            *rate = (0..4).map(|a| g[a].dot(&v0[vs[a] as usize])).sum();
-        }
         // Start from VBD's adaptive initialisation x₀ + h v₀ + h² ã, with ã the last substep's
         // acceleration along gravity, clamped to [0, |g|]: a falling cloth starts at y (exact for
         // free fall), a resting one where it rests. Starting a resting cloth at y instead would
@@ -336,7 +334,7 @@ impl Solver for VertexBlockDescent {
                         *d = if model.pinned[i] {
                             Vec3::zeros()
                         } else {
-                            let (f, hess) = self.local_system(model, i, &x, h);
+                            let (f, hess) = self.local_system(model, i, &x, &state.fold_anchors, h);
                             hess.try_inverse().map(|inv| inv * f).unwrap_or_default()
                         };
                     });
@@ -426,17 +424,14 @@ mod tests {
     fn local_systems_are_the_force_and_its_derivative() {
         for case in curved_cases() {
             let (m, x, label) = (&case.model, &case.x, &case.label);
-            let n = m.particle_count();
-            let zero = vec![Vec3::zeros(); n];
             let h = 1e-3;
             let mut solver = VertexBlockDescent::new(m, 1);
             solver.previous = x.clone();
             solver.inertia_target = x.clone();
             elements::hinge_angles(&m.hinges, x, &mut solver.angles);
-            let mut f = vec![Vec3::zeros(); n];
-            forces::elastic(m, x, &zero, &mut f);
+            let f = case.force(x);
             for i in [0usize, 7, 12, 18] {
-                let (fi, hii) = solver.local_system(m, i, x, h);
+                let (fi, hii) = solver.local_system(m, i, x, &case.anchors, h);
                 assert!(
                     (fi - f[i]).norm() < 1e-9 * (1.0 + f[i].norm()),
                     "{label}, vertex {i}: force {fi:?} vs {:?}",
@@ -449,9 +444,7 @@ mod tests {
                     let force_at = |step: f64| {
                         let mut y = x.clone();
                         y[i][c] += step;
-                        let mut f = vec![Vec3::zeros(); n];
-                        forces::elastic(m, &y, &zero, &mut f);
-                        f[i]
+                        case.force(&y)[i]
                     };
                     fd.set_column(c, &(-(force_at(eps) - force_at(-eps)) / (2.0 * eps)));
                 }

@@ -177,7 +177,11 @@ impl Solver for Xpbd {
         h: f64,
     ) -> StepStats {
         let n = model.particle_count();
-        let (x, v) = (&mut state.positions, &mut state.velocities);
+        let (x, v, anchors) = (
+            &mut state.positions,
+            &mut state.velocities,
+            &state.fold_anchors,
+        );
         self.previous.copy_from_slice(x);
         self.contacts.find(env.colliders, model, x);
         let air = env.air.acts();
@@ -256,6 +260,10 @@ impl Solver for Xpbd {
                 let (theta, g) = hinge::angle_and_gradient(&vs.map(|j| x[j]));
                 let c = elements::hinge_excess(theta, model.hinges.rest_angle[e]);
                 let (force, stiffness) = elements::hinge_law(&model.hinges, e, c, &self.angles);
+                // With its fold friction: one energy in the same angle, the slider held where
+                // the substep began.
+                let (tf, kf) = elements::fold_friction(&model.hinges, e, c, anchors[e]);
+                let (force, stiffness) = (force + tf, stiffness + kf);
                 self.lambda_hinges[e] +=
                     project(x, w, vs, force, stiffness, g, h2, self.lambda_hinges[e]);
             }
