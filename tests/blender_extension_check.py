@@ -124,6 +124,11 @@ rest = world_points(cloth, evaluated=False)
 cloth.weft.role = "CLOTH"
 cloth.weft.preset = "cotton"
 cloth.weft.pin_group = "pin"
+# No fold friction (the panel's override): its stick–slip switches turn the float32 rounding of
+# a scaled scene (1e-8 m) into 3e-5 m by frame 6, and the scene in centimetres below is
+# compared with this one's fall to 1e-5 m.
+cloth.weft.use_bending_hysteresis = True
+cloth.weft.bending_hysteresis = 0.0
 bpy.ops.mesh.primitive_cube_add(size=0.4, location=(0.0, 0.0, 0.2))
 cube = bpy.context.active_object
 cube.weft.role = "COLLIDER"
@@ -235,6 +240,8 @@ scene.frame_start, scene.frame_end = 1, 40
 cloth = grid("Cloth", 20, 100.0, (0.0, 0.0, 80.0))
 pin_group(cloth, lambda p: p[1] > 49.9)
 cloth.weft.role, cloth.weft.pin_group = "CLOTH", "pin"
+cloth.weft.use_bending_hysteresis = True
+cloth.weft.bending_hysteresis = 0.0
 bpy.ops.mesh.primitive_cube_add(size=40.0, location=(0.0, 0.0, 20.0))
 bpy.context.active_object.weft.role = "COLLIDER"
 result, _ = bake()
