@@ -11,14 +11,17 @@ use crate::Vec3;
 /// Adds the elastic forces of every spring, hinge and triangle condition at `x`, each with its
 /// Rayleigh damping −β K_e v (β = the material's damping, K_e the element's stiffness).
 pub fn elastic(model: &ClothModel, x: &[Vec3], v: &[Vec3], f: &mut [Vec3]) {
-    elastic_with(model, x, v, f, &mut Vec::new());
+    elastic_with(model, x, v, None, f, &mut Vec::new());
 }
 
-/// `elastic` with a buffer for the hinges' angles (for a solver that calls it every step).
+/// `elastic` with a buffer for the hinges' angles (for a solver that calls it every step), and
+/// with each hinge's fold friction where `anchors` holds its sliders (`fold_friction`), taken
+/// at the hinge's angle as it is evaluated.
 pub fn elastic_with(
     model: &ClothModel,
     x: &[Vec3],
     v: &[Vec3],
+    anchors: Option<&[f64]>,
     f: &mut [Vec3],
     angles: &mut Vec<f64>,
 ) {
@@ -34,11 +37,14 @@ pub fn elastic_with(
         }
     }
     for i in 0..model.hinges.v.len() {
-        let (fh, g, k, _) = elements::hinge(&model.hinges, i, x, angles);
+        let (fh, g, k, delta) = elements::hinge(&model.hinges, i, x, angles);
         let vs = model.hinges.v[i].map(|j| j as usize);
         let rate: f64 = (0..4).map(|a| g[a].dot(&v[vs[a]])).sum();
+        let tf = anchors.map_or(0.0, |a| {
+            elements::fold_friction(&model.hinges, i, delta, a[i]).0
+        });
         for a in 0..4 {
-            f[vs[a]] += fh[a] - g[a] * (beta * k * rate);
+            f[vs[a]] += fh[a] - g[a] * (beta * k * rate + tf);
         }
     }
     let te = &model.membrane;

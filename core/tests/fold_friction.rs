@@ -18,7 +18,7 @@ fn held(s: &SolverSettings, segments: usize) -> references::Outcome {
 }
 
 /// Implicit Euler at its default 16 substeps and at one substep a frame, at 10 and 20 segments.
-/// Measured: 1.4 / 2.0 % at 16 substeps, 1.0 / 1.4 % at 1 (10 / 20 segments).
+/// Measured: 1.4 / 1.9 % at 16 substeps, 1.0 / 1.5 % at 1 (10 / 20 segments).
 #[test]
 fn implicit_holds_a_fold_by_friction() {
     for s in [
@@ -33,7 +33,7 @@ fn implicit_holds_a_fold_by_friction() {
 }
 
 /// The position-based solvers and quasi-Newton at their recommended settings, 10 segments
-/// (VBD 64 × 20, XPBD 2048 × 1, quasi-Newton 4 × 20). Measured: 1.6 %, 2.3 %, 2.7 %.
+/// (VBD 64 × 20, XPBD 2048 × 1, quasi-Newton 4 × 20). Measured: 1.6 %, 1.6 %, 2.7 %.
 #[test]
 fn position_based_and_quasi_newton_solvers_hold_a_fold_by_friction() {
     for s in [

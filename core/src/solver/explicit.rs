@@ -96,10 +96,8 @@ impl Solver for ExplicitEuler {
         for (f, m) in self.force.iter_mut().zip(&model.lumped_mass) {
             *f = env.gravity * *m;
         }
-        forces::elastic_with(model, x, v, &mut self.force, &mut self.angles);
-        if model.hinges.have_friction() {
-            forces::fold_friction(model, x, &state.fold_anchors, &mut self.force);
-        }
+        let anchors = Some(&state.fold_anchors[..]);
+        forces::elastic_with(model, x, v, anchors, &mut self.force, &mut self.angles);
         let air = env.air.acts();
         if air {
             forces::air_drag(&env.air, model, x, v, &mut self.drag);
