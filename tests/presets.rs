@@ -64,10 +64,12 @@ fn the_cantilever_test_recovers_each_presets_rigidity() {
 /// The Cusick drapemeter orders the fabrics as they drape (silk below cotton below denim), the
 /// shadow is bounded by the disc and the flat specimen, and cotton's and denim's coefficients
 /// (each the mean of three specimens) change by under 3 points between 18 and 30 rings (19 and
-/// 31 built; 1184 and 3136 particles). Measured: silk 46.0 %, cotton 55.5 / 54.2 %, denim 79.8
-/// / 77.3 %. Between them the coefficient moves with the number of folds the mesh favours:
-/// cotton at 19 / 21 / 24 / 26 / 31 / 36 rings gives 55.5 / 53.6 / 51.7 / 53.9 / 54.2 / 53.3 %
-/// with 8 / 7 / 6 / 7 / 7 / 7 nodes. With edge springs it locked: 63.5 % at 19 rings.
+/// 31 built; 1184 and 3136 particles). Measured with fold friction (2026-12-18): cotton 60.8 %
+/// at 18 rings, 60.8 ± 1.0 % at 24; denim (re-based on the measured 11 oz denim) 75.7 % at 18,
+/// 73.3 ± 1.2 % at 24. Between resolutions the coefficient moves with the number of folds the
+/// mesh favours (before fold friction, cotton at 19 / 21 / 24 / 26 / 31 / 36 rings gave 55.5 /
+/// 53.6 / 51.7 / 53.9 / 54.2 / 53.3 % with 8 / 7 / 6 / 7 / 7 / 7 nodes). With edge springs it
+/// locked: 63.5 % at 19 rings.
 fn drape(name: &str, rings: usize, specimens: usize) -> f64 {
     let library = weft_presets::Library::built_in();
     let preset = library.get(name).unwrap();
@@ -85,8 +87,8 @@ fn drape(name: &str, rings: usize, specimens: usize) -> f64 {
     r.drape_coefficient
 }
 
-/// The ordering, from one specimen each (the gaps, about 11 and 24 points with fold friction:
-/// 49.7 / 60.8 / 85.0 %, are several times a specimen's spread of 1–2 points): fails if bending
+/// The ordering, from one specimen each (the gaps, about 11 and 15 points with fold friction:
+/// 49.7 / 60.8 / 75.7 %, are several times a specimen's spread of 1–2 points): fails if bending
 /// rigidity or weight stops mattering.
 #[test]
 fn the_cusick_drapemeter_orders_the_fabrics() {

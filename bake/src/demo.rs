@@ -93,9 +93,10 @@ fn scene(frames: usize, cloths: Vec<ClothSpec>) -> Scene {
     }
 }
 
-/// `hammock`: a denim sheet 1.0 m wide, slung between four corners 1.6 m apart and 1 m up
-/// (sagging 0.3 m: it is longer than the span), catches a 4.2 kg ball (r = 0.15 m) dropped from
-/// 0.9 m above its lowest point; both settle.
+/// `hammock`: a canvas sheet 1.0 m wide, slung from its two ends (held straight, as on
+/// spreader bars) 1.6 m apart and 1 m up (sagging 0.3 m: it is longer than the span), catches a
+/// 4.2 kg ball (r = 0.15 m) dropped from 0.9 m above its lowest point; both settle. Hammocks are
+/// canvas (cotton duck); held at four corners, any fabric is stretched without bound there.
 pub fn hammock(n: usize) -> Result<(Scene, ImportedMesh)> {
     let mesh = sheet(n * 8 / 5, n, |u, v| {
         let sag = 0.3 * (std::f64::consts::PI * u).sin();
@@ -105,8 +106,8 @@ pub fn hammock(n: usize) -> Result<(Scene, ImportedMesh)> {
         100,
         vec![cloth(
             "hammock",
-            "denim",
-            vec![Pin::Group("corners".into())],
+            "cotton-canvas",
+            vec![Pin::Group("edge_u0".into()), Pin::Group("edge_u1".into())],
         )],
     );
     let ball = body(

@@ -1,7 +1,7 @@
 //! `weft chart presets`: where each fabric sits. Every preset goes on the Cusick drapemeter
 //! (`textile::cusick`, its specimens averaged) and is drawn as its drape coefficient against its
 //! bending length (Peirce's c = (B / ρ g)^⅓, warp and weft), so a user sees which presets are
-//! stiff or limp for their weight, and how far the measured ones lie from the estimated.
+//! stiff or limp for their weight, and how far the measured curves lie from the linear presets.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -20,7 +20,8 @@ use crate::textile;
 #[derive(Clone, Debug, Serialize)]
 pub struct PresetPoint {
     pub preset: String,
-    /// Whether its numbers are measured (a `[wang2011]` preset) or estimated.
+    /// Whether it carries measured curves (a `[wang2011]` preset) or linear constants (estimated,
+    /// or linearised from a measured fabric: `denim`, `polyester`, `jersey`).
     pub measured: bool,
     /// Areal density, kg/m².
     pub density: f64,
@@ -111,7 +112,7 @@ struct DrapePlot<'a> {
 
 impl Plot for DrapePlot<'_> {
     /// Drape coefficient against bending length: a bar from the weft's length to the warp's at
-    /// the drape, its specimens' spread as a vertical bar; estimated presets blue, measured red.
+    /// the drape, its specimens' spread as a vertical bar; linear presets blue, measured curves red.
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
     where
         DB::ErrorType: 'static,
@@ -153,8 +154,12 @@ impl Plot for DrapePlot<'_> {
         }
         mesh.draw().map_err(e)?;
         for (measured, colour, name) in [
-            (false, RGBColor(31, 119, 180), "estimated"),
-            (true, RGBColor(214, 39, 40), "measured (Wang et al. 2011)"),
+            (false, RGBColor(31, 119, 180), "linear constants"),
+            (
+                true,
+                RGBColor(214, 39, 40),
+                "measured curves (Wang et al. 2011)",
+            ),
         ] {
             let these: Vec<&PresetPoint> = self
                 .points

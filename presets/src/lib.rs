@@ -304,4 +304,55 @@ mod tests {
         let bad = parse("x.toml", "name='x'\ndescription=''\nsource=''\n[material]\ndensity=-1\nstretch=1\nshear=1\nbending=1\ndamping=0\nfriction=0\nthickness=0.001");
         assert!(bad.unwrap_err().to_string().contains("density"));
     }
+
+    /// The estimated presets that a measured fabric covers are its linear constants, taken where
+    /// a drape works the curves (each file's `source` says how): tension's secant at 1 % strain,
+    /// Kawabata's shear G (the mean slope over 0.5–5°), and the bending rigidity that stores the
+    /// curve's energy at 30 m⁻¹, 2 W(κ)/κ². Recomputed here from the measured curves, so the
+    /// files cannot drift from the data (they carry three significant digits).
+    #[test]
+    fn re_based_presets_are_their_measured_fabrics_linearised() {
+        for (estimated, measured) in [
+            ("denim", "wang2011-11oz-black-denim"),
+            ("polyester", "wang2011-white-dots-on-blk"),
+            ("jersey", "wang2011-gray-interlock"),
+        ] {
+            let (e, m) = (
+                get(estimated).unwrap().material,
+                get(measured).unwrap().material,
+            );
+            assert!(
+                e.stretch_curve.is_none() && e.bending_curve.is_none() && e.shear_curve.is_none()
+            );
+            let (warp, weft) = m.stretch_curves().unwrap().unwrap();
+            let shear = m.shear_curve.as_ref().unwrap().curve().unwrap();
+            let (bend_warp, bend_weft) = m.bending_curves().unwrap().unwrap();
+            let secant = |c: &weft_core::material::Curve| c.eval(0.01).0 / 0.01;
+            let (lo, hi) = (0.5_f64.to_radians(), 5.0_f64.to_radians());
+            let kawabata_g = (shear.eval(hi).0 - shear.eval(lo).0) / (hi - lo);
+            let energy_rigidity = |c: &weft_core::material::Curve| 2.0 * c.integral(30.0) / 900.0;
+            for (what, file, data) in [
+                ("density", e.density, m.density),
+                ("stretch", e.stretch, secant(&warp)),
+                ("stretch_weft", e.stretch_weft.unwrap(), secant(&weft)),
+                ("shear", e.shear, kawabata_g),
+                ("bending", e.bending, energy_rigidity(&bend_warp)),
+                (
+                    "bending_weft",
+                    e.bending_weft.unwrap(),
+                    energy_rigidity(&bend_weft),
+                ),
+            ] {
+                assert!(
+                    (file / data - 1.0).abs() < 5e-3,
+                    "{estimated} {what}: {file} in the file, {data} from {measured}"
+                );
+            }
+            // What the data does not hold is the measured preset's, which took it from here.
+            assert_eq!(
+                (e.bending_hysteresis, e.damping, e.friction),
+                (m.bending_hysteresis, m.damping, m.friction)
+            );
+        }
+    }
 }
