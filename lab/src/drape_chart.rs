@@ -153,6 +153,7 @@ impl Plot for DrapePlot<'_> {
             mesh.disable_x_axis().disable_y_axis();
         }
         mesh.draw().map_err(e)?;
+        let mut labels = Vec::new();
         for (measured, colour, name) in [
             (false, RGBColor(31, 119, 180), "linear constants"),
             (
@@ -193,16 +194,43 @@ impl Plot for DrapePlot<'_> {
                         colour.stroke_width(2),
                     ))
                     .map_err(e)?;
-                if self.fonts {
-                    let label = p.preset.trim_start_matches("wang2011-").to_string();
-                    chart
-                        .draw_series(std::iter::once(Text::new(
-                            label,
-                            (x * 1.03, y + 2.5),
-                            ("sans-serif", 13).into_font().color(&colour),
-                        )))
-                        .map_err(e)?;
-                }
+                let label = p.preset.trim_start_matches("wang2011-").to_string();
+                labels.push((label, chart.backend_coord(&(x, y)), colour));
+            }
+        }
+        // Labels where they overlap no other label or dot: beside the dot, above or below it, on its right
+        // or its left (a re-based preset sits on its measured source).
+        if self.fonts {
+            labels.sort_by_key(|(_, (_, y), _)| *y);
+            // Every dot is in the way of every label.
+            let mut placed: Vec<(i32, i32, i32, i32)> = labels
+                .iter()
+                .map(|(_, (x, y), _)| (x - 6, y - 6, x + 6, y + 6))
+                .collect();
+            for (label, (px, py), colour) in labels {
+                let (w, h) = (7 * label.chars().count() as i32, 14);
+                let candidates: Vec<(i32, i32)> = [-18, 4, -32, 18, -46, 32, -60, 46]
+                    .into_iter()
+                    .flat_map(|dy| [(8, dy), (-8 - w, dy)])
+                    .collect();
+                let boxed = |(dx, dy): (i32, i32)| (px + dx, py + dy, px + dx + w, py + dy + h);
+                let free = |b: &(i32, i32, i32, i32)| {
+                    placed
+                        .iter()
+                        .all(|p| b.2 <= p.0 || p.2 <= b.0 || b.3 <= p.1 || p.3 <= b.1)
+                };
+                let offset = candidates
+                    .iter()
+                    .copied()
+                    .find(|&c| free(&boxed(c)))
+                    .unwrap_or(candidates[0]);
+                placed.push(boxed(offset));
+                root.draw(&Text::new(
+                    label,
+                    (px + offset.0, py + offset.1),
+                    ("sans-serif", 13).into_font().color(&colour),
+                ))
+                .map_err(e)?;
             }
         }
         if self.fonts {
