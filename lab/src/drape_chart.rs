@@ -198,8 +198,8 @@ impl Plot for DrapePlot<'_> {
                 labels.push((label, chart.backend_coord(&(x, y)), colour));
             }
         }
-        // Labels where they overlap no other label or dot: beside the dot, above or below it, on its right
-        // or its left (a re-based preset sits on its measured source).
+        // Each label where it overlaps no other label and no dot: beside its dot, above or below,
+        // right or left (a re-based preset sits on its measured source). Top to bottom.
         if self.fonts {
             labels.sort_by_key(|(_, (_, y), _)| *y);
             // Every dot is in the way of every label.

@@ -305,8 +305,8 @@ mod tests {
         assert!(bad.unwrap_err().to_string().contains("density"));
     }
 
-    /// The estimated presets that a measured fabric covers are its linear constants, taken where
-    /// a drape works the curves (each file's `source` says how): tension's secant at 1 % strain,
+    /// The presets re-based on a measured fabric hold its linear constants, taken where a drape
+    /// works the curves (each file's `source` says how): tension's secant at 1 % strain,
     /// Kawabata's shear G (the mean slope over 0.5–5°), and the bending rigidity that stores the
     /// curve's energy at 30 m⁻¹, 2 W(κ)/κ². Recomputed here from the measured curves, so the
     /// files cannot drift from the data (they carry three significant digits).
