@@ -463,8 +463,15 @@ mod tests {
                 .map(|i| fold_friction_energy(hs, i, delta(x, i), anchors[i]))
                 .sum()
         };
-        let mut f = vec![Vec3::zeros(); n];
-        forces::fold_friction(&model, &x, &anchors, &mut f);
+        // The friction's force alone: the elastic force with the sliders less the one without.
+        let (v, mut f, mut plain) = (
+            vec![Vec3::zeros(); n],
+            vec![Vec3::zeros(); n],
+            vec![Vec3::zeros(); n],
+        );
+        forces::elastic_with(&model, &x, &v, Some(&anchors), &mut f, &mut Vec::new());
+        forces::elastic(&model, &x, &v, &mut plain);
+        f.iter_mut().zip(&plain).for_each(|(f, p)| *f -= p);
         let eps = 1e-7;
         for i in [0, 6, 12, 17, 24] {
             for k in 0..3 {

@@ -60,24 +60,6 @@ pub fn elastic_with(
     }
 }
 
-/// Adds each hinge's fold friction at `x` with its slider at `anchors` (`elements::fold_friction`):
-/// f_i = −τ_f ∂θ/∂x_i.
-pub fn fold_friction(model: &ClothModel, x: &[Vec3], anchors: &[f64], f: &mut [Vec3]) {
-    let hs = &model.hinges;
-    for i in 0..hs.v.len() {
-        if hs.hysteresis[i] == 0.0 {
-            continue;
-        }
-        let vs = hs.v[i].map(|j| j as usize);
-        let (theta, g) = crate::hinge::angle_and_gradient(&vs.map(|j| x[j]));
-        let delta = elements::hinge_excess(theta, hs.rest_angle[i]);
-        let tau = elements::fold_friction(hs, i, delta, anchors[i]).0;
-        for a in 0..4 {
-            f[vs[a]] -= g[a] * tau;
-        }
-    }
-}
-
 /// The air's drag on one particle as a linear law in its velocity, f = b − D v, gathered from
 /// its triangles (see `Air`): D (N·s/m) and b (N).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -243,6 +243,7 @@ pub struct World {
     /// Cloth particles bound to a mesh collider's surface (pinned in their cloth's model).
     bindings: Vec<Binding>,
     elastic_scratch: Vec<Vec3>,
+    angle_scratch: Vec<f64>,
     reactions: Mutex<Vec<Reaction>>,
     start_velocities: Vec<Vec3>,
 }
@@ -263,6 +264,7 @@ impl World {
             attachments: Vec::new(),
             bindings: Vec::new(),
             elastic_scratch: Vec::new(),
+            angle_scratch: Vec::new(),
             reactions: Mutex::new(Vec::new()),
             start_velocities: Vec::new(),
         }
@@ -390,16 +392,15 @@ impl World {
         self.elastic_scratch.clear();
         self.elastic_scratch
             .resize(cloth.model.particle_count(), Vec3::zeros());
-        crate::forces::elastic(
+        let anchors = (cloth.model.hinges.have_friction()).then_some(&cloth.state.fold_anchors[..]);
+        crate::forces::elastic_with(
             &cloth.model,
             &cloth.state.positions,
             &cloth.state.velocities,
+            anchors,
             &mut self.elastic_scratch,
+            &mut self.angle_scratch,
         );
-        if cloth.model.hinges.have_friction() {
-            let (x, anchors) = (&cloth.state.positions, &cloth.state.fold_anchors);
-            crate::forces::fold_friction(&cloth.model, x, anchors, &mut self.elastic_scratch);
-        }
         let mut r = self.reactions.lock().unwrap();
         for a in self.attachments.iter_mut().filter(|a| a.cloth == k) {
             let i = a.particle;

@@ -96,7 +96,10 @@ impl Solver for ExplicitEuler {
         for (f, m) in self.force.iter_mut().zip(&model.lumped_mass) {
             *f = env.gravity * *m;
         }
-        let anchors = Some(&state.fold_anchors[..]);
+        let anchors = model
+            .hinges
+            .have_friction()
+            .then_some(&state.fold_anchors[..]);
         forces::elastic_with(model, x, v, anchors, &mut self.force, &mut self.angles);
         let air = env.air.acts();
         if air {

@@ -466,8 +466,8 @@ pub(crate) mod fixtures {
         pub fn force(&self, y: &[Vec3]) -> Vec<Vec3> {
             let n = self.model.particle_count();
             let mut f = vec![Vec3::zeros(); n];
-            crate::forces::elastic(&self.model, y, &vec![Vec3::zeros(); n], &mut f);
-            crate::forces::fold_friction(&self.model, y, &self.anchors, &mut f);
+            let (v, anchors) = (vec![Vec3::zeros(); n], Some(&self.anchors[..]));
+            crate::forces::elastic_with(&self.model, y, &v, anchors, &mut f, &mut Vec::new());
             f
         }
     }
