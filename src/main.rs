@@ -42,6 +42,87 @@ enum Command {
     /// Run a textile test on a preset: cantilever, cusick, kawabata-bending, kawabata-shear or
     /// tensile.
     TestFabric(TestFabricArgs),
+    /// Expand a scene into variants (`--vary KEY=V1,V2,…`), run them here or on Slurm, and
+    /// compare them in a table and a contact sheet.
+    Wedge(WedgeArgs),
+}
+
+/// `weft wedge SCENE --vary KEY=V1,V2,… -o DIR`, then `weft wedge run|submit|status|report DIR`.
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct WedgeArgs {
+    #[command(subcommand)]
+    action: Option<WedgeAction>,
+    /// The scene file to expand.
+    #[arg(required = true)]
+    scene: Option<PathBuf>,
+    /// A key of the scene file and its values, `cloth.preset=cotton,denim`,
+    /// `cloth.material.density=0.1,0.2`, `solver.substeps=4,8`,
+    /// `collider.tabletop.translation=[0,0.8,0],[0,0.9,0]` (repeatable).
+    #[arg(long, required = true, value_name = "KEY=V1,V2,…")]
+    vary: Vec<weft_wedge::Vary>,
+    /// Pair the lists' k-th values instead of taking every combination.
+    #[arg(long)]
+    zip: bool,
+    /// The wedge's folder: the manifest, and a folder per variant under tasks/.
+    #[arg(short, long, required = true)]
+    output: Option<PathBuf>,
+    /// `--checkpoint-every N` frames for every bake (default: weft's, every 30 s).
+    #[arg(long)]
+    checkpoint_every: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum WedgeAction {
+    /// Bake the tasks that are not complete on this machine, JOBS at a time.
+    Run {
+        /// The wedge's folder or its manifest.json.
+        manifest: PathBuf,
+        /// Bakes at a time (each with cores / jobs threads).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+    },
+    /// Submit the tasks that are not complete to Slurm as one job array (sbatch --array).
+    Submit {
+        manifest: PathBuf,
+        /// Submit to Slurm (the one farm weft submits to itself; any other runs the manifest's
+        /// commands as they are).
+        #[arg(long, required = true)]
+        slurm: bool,
+        #[arg(long)]
+        partition: Option<String>,
+        /// CPUs per array task, the threads of each bake.
+        #[arg(long, default_value_t = 1)]
+        cpus: usize,
+        /// At most this many array tasks at once.
+        #[arg(long)]
+        throttle: Option<usize>,
+        /// More sbatch options, as they are (repeatable): --sbatch-arg=--time=1:00:00.
+        #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
+        sbatch_args: Vec<String>,
+    },
+    /// Each task's state (complete, failed with its exit code, running, pending, interrupted,
+    /// not run); exits 1 while any is not complete.
+    Status {
+        manifest: PathBuf,
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The variants' table (CSV, Markdown) and contact sheet (PNG, SVG).
+    Report {
+        manifest: PathBuf,
+        /// Folder for wedge.csv, wedge.md, contact-sheet.png and contact-sheet.svg (default:
+        /// the wedge's folder).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Bake task INDEX (what a Slurm array task runs); exits with the bake's exit code.
+    Task {
+        manifest: PathBuf,
+        #[arg(long)]
+        index: usize,
+    },
 }
 
 #[derive(Args)]
@@ -431,6 +512,182 @@ fn run(cli: Cli) -> Result<()> {
         Command::Convert(a) => convert_command(a),
         Command::Presets(a) => presets_command(a),
         Command::TestFabric(a) => test_fabric_command(a),
+        Command::Wedge(a) => wedge_command(a, cli.threads),
+    }
+}
+
+fn wedge_command(a: WedgeArgs, threads: Option<usize>) -> Result<()> {
+    use weft_wedge::{run::Runner, status::State, Manifest};
+    let weft = std::env::current_exe().context("cannot find the weft executable")?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let Some(action) = a.action else {
+        let (scene, output) = (a.scene.expect("required"), a.output.expect("required"));
+        let combine = if a.zip {
+            weft_wedge::Combine::Zip
+        } else {
+            weft_wedge::Combine::Product
+        };
+        let options = weft_wedge::expand::BakeOptions {
+            checkpoint_every: a.checkpoint_every,
+        };
+        let m = weft_wedge::expand(&scene, &a.vary, combine, &output, &options)?;
+        let seconds: f64 = m.tasks.iter().map(|t| t.estimate_s).fold(0.0, |a, b| a + b);
+        println!(
+            "{} variants of {} in {}\n  manifest: {}\n  estimate: {:.0} s of bakes at implicit Euler's rate on 2 cores\n  next: weft wedge run {} --jobs N, or weft wedge submit {} --slurm",
+            m.tasks.len(),
+            scene.display(),
+            m.root.display(),
+            m.root.join(weft_wedge::MANIFEST).display(),
+            seconds,
+            output.display(),
+            output.display()
+        );
+        return Ok(());
+    };
+    match action {
+        WedgeAction::Run { manifest, jobs } => {
+            let m = Manifest::read(&manifest)?;
+            let runner = Runner {
+                weft,
+                threads: threads.unwrap_or((cores / jobs.max(1)).max(1)),
+                name: "weft wedge run".into(),
+            };
+            let started = std::time::Instant::now();
+            let outcomes = runner.run_all(&m, jobs, |t, o| {
+                let how = match o.code {
+                    Some(0) => "complete".to_string(),
+                    Some(c) => format!("failed (exit {c}, log {})", m.at(&t.log).display()),
+                    None => "killed by a signal".to_string(),
+                };
+                let resumed = if o.resumed { ", resumed" } else { "" };
+                eprintln!(
+                    "task {} ({}): {how} in {:.2} s{resumed}",
+                    t.id,
+                    t.label(),
+                    o.wall_s
+                );
+            })?;
+            let failed = outcomes.iter().filter(|o| o.code != Some(0)).count();
+            let sum: f64 = outcomes.iter().map(|o| o.wall_s).fold(0.0, |a, b| a + b);
+            eprintln!(
+                "{} task(s) baked, {} already complete, {failed} failed; {:.2} s wall ({:.2} s of bakes, {jobs} at a time)",
+                outcomes.len(),
+                m.tasks.len() - outcomes.len(),
+                started.elapsed().as_secs_f64(),
+                sum
+            );
+            if failed > 0 {
+                bail!(
+                    "{failed} task(s) failed: `weft wedge status {}`",
+                    manifest.display()
+                );
+            }
+            Ok(())
+        }
+        WedgeAction::Submit {
+            manifest,
+            slurm: _,
+            partition,
+            cpus,
+            throttle,
+            sbatch_args,
+        } => {
+            let m = Manifest::read(&manifest)?;
+            let options = weft_wedge::slurm::SubmitOptions {
+                partition,
+                cpus,
+                throttle,
+                extra: sbatch_args,
+            };
+            match weft_wedge::slurm::submit(&m, &weft, &options)? {
+                Some(job) => println!(
+                    "submitted job {} ({} task(s)); `weft wedge status {}` follows it",
+                    job.job_id,
+                    job.tasks.len(),
+                    manifest.display()
+                ),
+                None => println!("every task is complete: nothing submitted"),
+            }
+            Ok(())
+        }
+        WedgeAction::Status { manifest, json } => {
+            let m = Manifest::read(&manifest)?;
+            let statuses = weft_wedge::status::all(&m)?;
+            let complete = statuses
+                .iter()
+                .filter(|s| s.state == State::Complete)
+                .count();
+            if json {
+                let tasks: Vec<serde_json::Value> = m
+                    .tasks
+                    .iter()
+                    .zip(&statuses)
+                    .map(|(t, s)| {
+                        serde_json::json!({
+                            "index": t.index, "id": t.id, "state": s.state.word(),
+                            "complete": s.state == State::Complete,
+                            "exit_code": s.exit.as_ref().and_then(|e| e.code),
+                            "wall_s": s.exit.as_ref().map(|e| e.wall_s),
+                        })
+                    })
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::json!({ "complete": complete, "tasks": tasks })
+                );
+            } else {
+                for (t, s) in m.tasks.iter().zip(&statuses) {
+                    let code = s.exit.as_ref().map_or(String::new(), |e| match e.code {
+                        Some(c) => format!("  (exit {c}, {:.2} s, {})", e.wall_s, e.runner),
+                        None => format!("  (killed, {})", e.runner),
+                    });
+                    println!("{}  {}  {}{code}", t.id, t.label(), s.state.word());
+                }
+                println!("{complete} of {} complete", m.tasks.len());
+            }
+            if complete < m.tasks.len() {
+                std::process::exit(1);
+            }
+            Ok(())
+        }
+        WedgeAction::Report { manifest, output } => {
+            let m = Manifest::read(&manifest)?;
+            let dir = output.unwrap_or_else(|| m.root.clone());
+            for f in weft_wedge::report::write(&m, &dir)? {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
+        WedgeAction::Task { manifest, index } => {
+            let m = Manifest::read(&manifest)?;
+            let task = m.task(index)?;
+            let queue = std::collections::HashMap::new();
+            if weft_wedge::status::of(&m, task, &queue)?.state == State::Complete {
+                eprintln!("task {} is complete: nothing to do", task.id);
+                return Ok(());
+            }
+            let slurm_threads = std::env::var("SLURM_CPUS_PER_TASK")
+                .ok()
+                .and_then(|c| c.parse().ok());
+            let name = match (
+                std::env::var("SLURM_ARRAY_JOB_ID"),
+                std::env::var("SLURM_ARRAY_TASK_ID"),
+            ) {
+                (Ok(j), Ok(t)) => format!("slurm {j}_{t}"),
+                _ => "weft wedge task".into(),
+            };
+            let runner = Runner {
+                weft,
+                threads: threads.or(slurm_threads).unwrap_or(cores),
+                name,
+            };
+            let o = runner.run_one(&m, task)?;
+            match o.code {
+                Some(0) => Ok(()),
+                Some(c) => std::process::exit(c),
+                None => bail!("task {}'s bake was killed by a signal", task.id),
+            }
+        }
     }
 }
 

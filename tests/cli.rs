@@ -105,6 +105,28 @@ fn bake_progress_json_counts_frames_and_lists_files() {
     assert!(files.iter().any(|f| f.ends_with("tablecloth.usda")));
     let strain = done["peak_strain"].as_f64().unwrap();
     assert!(strain > 0.0 && strain < 0.5, "peak strain {strain}");
+    // bake.json, written last, says the same, with the drape over the tabletop.
+    let summary = weft::summary::read(&out_dir).unwrap().expect("bake.json");
+    assert_eq!(summary.status, weft::summary::Status::Complete);
+    assert_eq!((summary.frames, summary.last_frame), (4, 4));
+    assert_eq!(summary.peak_strain, strain);
+    let cloth = &summary.cloths[0];
+    assert_eq!(cloth.support.as_deref(), Some("tabletop"));
+    // The flat 2.4 m square, and a shadow no larger than it (four frames: barely draped yet).
+    assert!(
+        (cloth.flat_area_m2 - 2.4 * 2.4).abs() < 1e-9,
+        "{}",
+        cloth.flat_area_m2
+    );
+    let shadow = cloth.shadow_m2.unwrap();
+    assert!(shadow > 0.9 * 5.76 && shadow < 5.8, "shadow {shadow}");
+    let drape = cloth.drape_percent.unwrap();
+    let expected =
+        (shadow - std::f64::consts::PI * 0.81) / (5.76 - std::f64::consts::PI * 0.81) * 100.0;
+    assert!(
+        (drape - expected).abs() < 1e-9 && drape > 80.0,
+        "drape {drape}"
+    );
 }
 
 #[test]
@@ -158,6 +180,53 @@ fn an_unstable_bake_reports_frame_cause_and_remedy() {
     assert_eq!(frames, (1..frame).collect::<Vec<_>>());
     assert!(!unstable["remedy"].as_str().unwrap().is_empty());
     assert_eq!(unstable["cloth"], "tablecloth");
+    // bake.json says it failed, where and why.
+    let summary = weft::summary::read(dir.path()).unwrap().expect("bake.json");
+    assert_eq!(summary.status, weft::summary::Status::Failed);
+    assert_eq!(summary.last_frame as u64, frame - 1);
+    let error = summary.error.unwrap();
+    assert!(error.contains(&format!("frame {frame}")), "{error}");
+}
+
+#[test]
+fn a_bake_killed_part_way_leaves_no_summary_not_even_the_last_bakes() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let bake = |frames: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_weft"))
+            .args([
+                "bake",
+                "--demo",
+                "tablecloth",
+                "--subdivisions",
+                "16",
+                "--frames",
+                frames,
+            ])
+            .args(["--progress", "json", "-o", out])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    assert!(bake("1").wait().unwrap().success());
+    let first = weft::summary::read(dir.path()).unwrap().expect("bake.json");
+    assert_eq!(first.status, weft::summary::Status::Complete);
+    // The same folder baked again, killed once its first frame is out.
+    let mut child = bake("400");
+    let lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    for line in lines {
+        if line.unwrap().contains("\"frame\"") {
+            break;
+        }
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        weft::summary::read(dir.path()).unwrap().is_none(),
+        "a killed bake left a bake.json"
+    );
 }
 
 /// The tablecloth demo at `n` subdivisions as a scene file and mesh in `folder`.

@@ -11,6 +11,7 @@ use weft_exporters::{
 
 use crate::checkpoint;
 use crate::scene::LoadedScene;
+use crate::summary::{self, Summary};
 
 /// Builds the world of a loaded scene.
 pub fn world(loaded: &LoadedScene) -> World {
@@ -194,6 +195,7 @@ pub fn bake_with(
     let mut simulation = std::time::Duration::ZERO;
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
+    summary::clear(out);
     let mut world = world(loaded);
     // Rigid bodies: their poses per frame (weft's frame), written at the end.
     let poses = |world: &World| {
@@ -244,6 +246,8 @@ pub fn bake_with(
     let mut result = Ok(());
     let (mut peak_strain, mut final_max_speed) = (0.0f64, 0.0);
     let mut first = 1;
+    // The last frame simulated and written.
+    let mut last_frame = 0;
     if let Some(r) = resumed {
         // The frames before the checkpoint, from the journal: the same input, so the same files.
         (first, peak_strain, final_max_speed) = (r.frame + 1, r.peak_strain, r.final_max_speed);
@@ -320,6 +324,7 @@ pub fn bake_with(
                 break;
             }
         }
+        last_frame = frame;
         on_frame(frame, &stats);
     }
     let bodies = body_tracks(loaded, &body_poses);
@@ -368,6 +373,24 @@ pub fn bake_with(
             )));
         }
         (r, None) => result = r,
+    }
+    let written = Summary {
+        protocol: crate::protocol::VERSION,
+        status: match result {
+            Ok(()) => summary::Status::Complete,
+            Err(_) => summary::Status::Failed,
+        },
+        error: result.as_ref().err().map(|e| format!("{e:#}")),
+        frames,
+        last_frame: last_frame.max(first - 1),
+        simulation_s,
+        wall_s: started.elapsed().as_secs_f64(),
+        peak_strain,
+        final_max_speed,
+        cloths: summary::cloths(loaded, &world),
+    };
+    if let Err(e) = summary::write(out, &written) {
+        result = result.and(Err(e));
     }
     result.map(|_| BakeReport {
         frames,

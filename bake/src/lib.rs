@@ -2,7 +2,8 @@
 //! a `LoadedScene` (meshes read, presets resolved, models built), `bake` steps its `World` frame
 //! by frame and hands every frame to the cache writers of `weft_exporters`, `checkpoint` lets an
 //! interrupted bake go on, `caches` reads and converts caches for `weft inspect` and `convert`,
-//! and `protocol` speaks to a host (`--progress json`). It links none of the lab (`weft-lab`).
+//! `protocol` speaks to a host (`--progress json`), and `summary` is the `bake.json` a
+//! bake leaves for farms and wedges. It links none of the lab (`weft-lab`).
 
 pub mod bake;
 pub mod caches;
@@ -10,3 +11,4 @@ pub mod checkpoint;
 pub mod demo;
 pub mod protocol;
 pub mod scene;
+pub mod summary;

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Runs `weft bake --progress json` as a subprocess and reads its bake protocol.
 
-The protocol (weft's README, "The bake protocol"): one JSON object a line on stdout, `start`,
+The protocol (weft's docs/blender.md, "The bake protocol"): one JSON object a line on stdout, `start`,
 then `frame` per frame, then `done` or `error`. Two reader threads drain stdout and stderr into
 a queue, so neither pipe fills and blocks weft, and `poll()` never blocks Blender's UI.
 """
