@@ -66,6 +66,16 @@ fn assert_same(reference: &Path, resumed: &Path, what: &str) {
     let names = |t: &BTreeMap<PathBuf, Vec<u8>>| t.keys().cloned().collect::<Vec<_>>();
     assert_eq!(names(&a), names(&b), "{what}: different files");
     for (name, bytes) in &a {
+        if name == Path::new(weft::summary::FILE) {
+            // The summary holds wall times; all else in it must agree.
+            let read = |t: &[u8]| {
+                let mut s: weft::summary::Summary = serde_json::from_slice(t).unwrap();
+                (s.simulation_s, s.wall_s) = (0.0, 0.0);
+                serde_json::to_string(&s).unwrap()
+            };
+            assert_eq!(read(bytes), read(&b[name]), "{what}: bake.json differs");
+            continue;
+        }
         assert!(bytes == &b[name], "{what}: {} differs", name.display());
     }
     assert!(

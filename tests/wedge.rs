@@ -116,6 +116,25 @@ fn expansion_takes_products_and_zips_and_refuses_what_a_bake_would_naming_the_ke
     )
     .unwrap_err();
     assert!(e.to_string().contains("--zip"), "{e}");
+
+    // Expanded again into the same folder: an unchanged variant keeps what it baked, a changed
+    // one starts clean (its old outputs would pass for its new values).
+    let m = expand(&["cloth.preset=cotton,denim"], false).unwrap();
+    let marks: Vec<PathBuf> = m
+        .tasks
+        .iter()
+        .map(|t| m.at(&t.output).join("mark"))
+        .collect();
+    for mark in &marks {
+        std::fs::create_dir_all(mark.parent().unwrap()).unwrap();
+        std::fs::write(mark, "baked").unwrap();
+    }
+    expand(&["cloth.preset=cotton,silk"], false).unwrap();
+    assert!(marks[0].exists(), "the unchanged variant lost its bake");
+    assert!(
+        !marks[1].exists(),
+        "the changed variant kept the old one's bake"
+    );
 }
 
 #[test]

@@ -273,7 +273,8 @@ pub struct BakeOptions {
 }
 
 /// Expands `scene_file` by `vary` into `root`: `tasks/NNN/scene.toml` per variant, and
-/// `manifest.json`. Each variant is read back and built as `weft bake` would.
+/// `manifest.json`. Each variant is read back and built as `weft bake` would. Expanding again
+/// into the same folder keeps the bakes of the variants that are unchanged and clears the rest.
 pub fn expand(
     scene_file: &Path,
     vary: &[Vary],
@@ -339,8 +340,16 @@ pub fn expand(
         parsed
             .validate()
             .map_err(|e| anyhow::anyhow!("{}: {e}", blame()))?;
-        std::fs::create_dir_all(root.join(&dir))
-            .with_context(|| format!("cannot create {}", root.join(&dir).display()))?;
+        // A task folder left by an earlier expansion keeps its bake only if it is the same
+        // variant: else its outputs, log and records would pass for this one's.
+        let folder = root.join(&dir);
+        let same = std::fs::read_to_string(root.join(&scene_path)).is_ok_and(|t| t == body);
+        if !same && folder.exists() {
+            std::fs::remove_dir_all(&folder)
+                .with_context(|| format!("cannot clear {} for a new variant", folder.display()))?;
+        }
+        std::fs::create_dir_all(&folder)
+            .with_context(|| format!("cannot create {}", folder.display()))?;
         weft_exporters::write_atomically(&root.join(&scene_path), |w| {
             use std::io::Write;
             w.write_all(body.as_bytes())
