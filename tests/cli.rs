@@ -281,8 +281,13 @@ fn help_lists_what_exists() {
         "convert",
         "presets",
         "test-fabric",
+        "wedge",
     ] {
         assert!(text.contains(sub), "--help lacks `{sub}`: {text}");
+    }
+    let wedge = stdout(&weft(&["wedge", "--help"]));
+    for word in ["--vary", "--zip", "run", "submit", "status", "report"] {
+        assert!(wedge.contains(word), "wedge --help lacks `{word}`: {wedge}");
     }
     let bake = stdout(&weft(&["bake", "--help"]));
     for word in [

@@ -266,8 +266,12 @@ pub fn bake_with(
                 Ok(f.poses)
             });
             match written {
-                Ok(poses) if !poses.is_empty() => body_poses.push(poses),
-                Ok(_) => {}
+                Ok(poses) => {
+                    last_frame = frame;
+                    if !poses.is_empty() {
+                        body_poses.push(poses);
+                    }
+                }
                 Err(e) => {
                     result = Err(e.context(format!("writing frame {frame} again failed")));
                     first = frames + 1;
@@ -382,7 +386,7 @@ pub fn bake_with(
         },
         error: result.as_ref().err().map(|e| format!("{e:#}")),
         frames,
-        last_frame: last_frame.max(first - 1),
+        last_frame,
         simulation_s,
         wall_s: started.elapsed().as_secs_f64(),
         peak_strain,
