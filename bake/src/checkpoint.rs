@@ -27,6 +27,13 @@ use crate::scene::LoadedScene;
 
 /// The folder, inside a bake's output folder.
 pub const FOLDER: &str = ".weft-resume";
+/// The checkpoint's file, in `FOLDER`.
+const CHECKPOINT: &str = "checkpoint.bin";
+
+/// Whether a bake into `out` left a checkpoint that `--resume` goes on from.
+pub fn waiting(out: &Path) -> bool {
+    out.join(FOLDER).join(CHECKPOINT).exists()
+}
 /// Bumped when the checkpoint's layout changes.
 const LAYOUT: u32 = 2;
 
@@ -189,7 +196,7 @@ impl Journal {
         }
         if options.resume {
             remove_stale_temporaries(out)?;
-            let path = folder.join("checkpoint.bin");
+            let path = folder.join(CHECKPOINT);
             match std::fs::read(&path) {
                 Ok(bytes) => {
                     let cp: Checkpoint = postcard::from_bytes(&bytes).map_err(|e| {
@@ -244,7 +251,7 @@ impl Journal {
             .with_context(|| format!("cannot create {}", folder.display()))?;
         if resumed.is_none() {
             // A new bake: an older bake's checkpoint here is not this one's.
-            let old = folder.join("checkpoint.bin");
+            let old = folder.join(CHECKPOINT);
             if old.exists() {
                 std::fs::remove_file(&old)
                     .with_context(|| format!("cannot remove {}", old.display()))?;
@@ -340,7 +347,7 @@ impl Journal {
             world: world.checkpoint().map_err(anyhow::Error::msg)?,
         };
         let bytes = postcard::to_stdvec(&cp).context("cannot encode the checkpoint")?;
-        let path = self.folder.join("checkpoint.bin");
+        let path = self.folder.join(CHECKPOINT);
         weft_exporters::write_atomically(&path, |w| {
             w.write_all(&bytes[..bytes.len() / 2])?;
             w.flush()?;

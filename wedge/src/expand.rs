@@ -314,12 +314,12 @@ pub fn expand(
         let id = format!("{index:0width$}");
         let dir = Path::new("tasks").join(&id);
         let scene_path = dir.join("scene.toml");
-        let label = vary
+        let values: Vec<(String, toml::Value)> = vary
             .iter()
             .zip(values)
-            .map(|(v, x)| format!("{}={}", v.key, show(x)))
-            .collect::<Vec<_>>()
-            .join(", ");
+            .map(|(v, x)| (v.key.clone(), x.clone()))
+            .collect();
+        let label = crate::label(&values);
         let body = toml::to_string(&variant).context("cannot write the variant as TOML")?;
         let body = format!(
             "# Variant {id} of {}, written by `weft wedge`: {label}\n{body}",
@@ -378,11 +378,7 @@ pub fn expand(
         tasks.push(Task {
             index,
             id,
-            values: vary
-                .iter()
-                .zip(values)
-                .map(|(v, x)| (v.key.clone(), x.clone()))
-                .collect(),
+            values,
             command,
             inputs: files,
             output,

@@ -71,12 +71,17 @@ pub const WORK_SECONDS: f64 = 4.1e-6;
 impl Task {
     /// The task's values as `key=value`, comma-separated (a label).
     pub fn label(&self) -> String {
-        self.values
-            .iter()
-            .map(|(k, v)| format!("{k}={}", expand::show(v)))
-            .collect::<Vec<_>>()
-            .join(", ")
+        label(&self.values)
     }
+}
+
+/// Values as `key=value`, comma-separated.
+fn label(values: &[(String, toml::Value)]) -> String {
+    values
+        .iter()
+        .map(|(k, v)| format!("{k}={}", expand::show(v)))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 impl Manifest {

@@ -399,6 +399,7 @@ fn sheet<DB: DrawingBackend>(
     m: &Manifest,
     rows: &[Row],
     shapes: &[Option<Vec<Shape>>],
+    frame: &Frame,
     columns: usize,
     fonts: bool,
 ) -> Result<()>
@@ -406,7 +407,6 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let frame = frame_of(shapes);
     let side = frame.side_height();
     let keys = short_keys(m);
     for (k, (row, shape)) in rows.iter().zip(shapes).enumerate() {
@@ -422,10 +422,10 @@ where
             RGBColor(220, 220, 220).stroke_width(1),
         ))?;
         if let Some(shapes) = shape.as_ref().filter(|_| frame.lo[0].is_finite()) {
-            draw_view(&root, &frame, shapes, TOP, (cx, cy), (CELL, CELL))?;
+            draw_view(&root, frame, shapes, TOP, (cx, cy), (CELL, CELL))?;
             draw_view(
                 &root,
-                &frame,
+                frame,
                 shapes,
                 FRONT,
                 (cx, cy + CELL as i32),
@@ -474,7 +474,8 @@ pub fn write(m: &Manifest, dir: &Path) -> Result<Vec<PathBuf>> {
         .collect();
     let columns = (rows.len() as f64).sqrt().ceil().max(1.0) as usize;
     let columns = columns.max(rows.len().div_ceil(4)).min(rows.len().max(1));
-    let side = frame_of(&shapes).side_height();
+    let frame = frame_of(&shapes);
+    let side = frame.side_height();
     let size = (
         columns as u32 * CELL,
         rows.len().div_ceil(columns).max(1) as u32 * (CELL + side + LABEL),
@@ -491,6 +492,7 @@ pub fn write(m: &Manifest, dir: &Path) -> Result<Vec<PathBuf>> {
         m,
         &rows,
         &shapes,
+        &frame,
         columns,
         fonts,
     )?;
@@ -499,6 +501,7 @@ pub fn write(m: &Manifest, dir: &Path) -> Result<Vec<PathBuf>> {
         m,
         &rows,
         &shapes,
+        &frame,
         columns,
         fonts,
     )?;

@@ -45,11 +45,7 @@ impl Runner {
     /// The command of `task` as this runner runs it: the manifest's, with `--threads` and, where
     /// a checkpoint is waiting, `--resume`.
     fn command(&self, m: &Manifest, task: &Task) -> (Command, bool) {
-        let checkpoint = m
-            .at(&task.output)
-            .join(weft_bake::checkpoint::FOLDER)
-            .join("checkpoint.bin")
-            .exists();
+        let checkpoint = weft_bake::checkpoint::waiting(&m.at(&task.output));
         let mut c = Command::new(&self.weft);
         c.arg("--threads")
             .arg(self.threads.to_string())

@@ -126,10 +126,7 @@ pub fn of(m: &Manifest, task: &Task, queue: &HashMap<usize, String>) -> Result<T
                     last_line(&m.at(&task.log)).map_or(String::new(), |l| format!(": {l}"))
                 )),
                 (_, Some(_)) | (Some(_), None) => State::Interrupted {
-                    checkpoint: out
-                        .join(weft_bake::checkpoint::FOLDER)
-                        .join("checkpoint.bin")
-                        .exists(),
+                    checkpoint: weft_bake::checkpoint::waiting(&out),
                 },
                 (None, None) => State::NotRun,
             }
