@@ -295,9 +295,17 @@ struct SolverArgs {
     /// Solver method: explicit, implicit, quasi-newton (experimental), xpbd, vbd, or rapier (the peer).
     #[arg(long)]
     solver: Option<String>,
-    /// Substeps per frame.
+    /// Substeps per frame (each halved where it stretches the cloth fast; see --max-halvings).
     #[arg(long)]
     substeps: Option<usize>,
+    /// Halve a substep at most this many times where it would change a stretch strain by more
+    /// than --max-strain-change (0: fixed substeps).
+    #[arg(long)]
+    max_halvings: Option<usize>,
+    /// The largest change of any stretch strain one substep may make before it is halved
+    /// (0.005: half a percent).
+    #[arg(long)]
+    max_strain_change: Option<f64>,
     /// Sweeps per substep (xpbd, vbd); iterations at most per substep (quasi-newton).
     #[arg(long)]
     iterations: Option<usize>,
@@ -332,6 +340,8 @@ impl SolverArgs {
         let solver = &mut scene.solver;
         solver.iterations = self.iterations.unwrap_or(solver.iterations);
         solver.substeps = self.substeps.unwrap_or(solver.substeps);
+        solver.max_halvings = self.max_halvings.unwrap_or(solver.max_halvings);
+        solver.max_strain_change = self.max_strain_change.unwrap_or(solver.max_strain_change);
         solver.newton_iterations = self.newton_iterations.unwrap_or(solver.newton_iterations);
         solver.tolerance = self.tolerance.unwrap_or(solver.tolerance);
         // The scene's own values were checked when it was read: what is wrong now is a flag's.
@@ -958,11 +968,12 @@ fn bench_command(a: BenchArgs) -> Result<()> {
     let mut failed = false;
     if !a.json {
         println!(
-            "{:>4} {:>7} {:>9} {:>4} {:>8} {:>8} {:>9} {:>7} {:>8} {:>9} {:>8} {:>8}",
+            "{:>4} {:>7} {:>9} {:>4} {:>6} {:>8} {:>8} {:>9} {:>7} {:>8} {:>9} {:>8} {:>8}",
             "N",
             "verts",
             "solver",
             "sub",
+            "halved",
             "wall s",
             "cpu s",
             "ms/frame",
@@ -1002,11 +1013,12 @@ fn bench_command(a: BenchArgs) -> Result<()> {
             println!("{}", serde_json::to_string(&r)?);
         } else {
             println!(
-                "{:>4} {:>7} {:>9} {:>4} {:>8.3} {:>8.3} {:>9.2} {:>7.1} {:>8.3} {:>9.3} {:>8.2} {:>8.3}",
+                "{:>4} {:>7} {:>9} {:>4} {:>6} {:>8.3} {:>8.3} {:>9.2} {:>7.1} {:>8.3} {:>9.3} {:>8.2} {:>8.3}",
                 r.subdivisions,
                 r.vertices,
                 r.solver,
                 r.substeps,
+                r.halvings,
                 r.wall_s,
                 r.cpu_s,
                 r.ms_per_frame,

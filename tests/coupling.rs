@@ -102,11 +102,12 @@ fn a_fast_paddle_does_not_tunnel_through_the_sheet() {
         (l.z, l.x.abs() < 0.15 && l.y.abs() < 0.15)
     };
     let mut before: Vec<(f64, bool)> = (0..n).map(|i| side(&world, i)).collect();
-    let (mut moves, mut carried) = (0, 0);
+    let (mut moves, mut carried, mut halvings) = (0, 0, 0);
     // To 0.28 s (the sweep ends at 0.26 s), substep by substep.
     for _ in 0..7 * 16 {
         let stats = world.step_frame(0.04 / 16.0).unwrap();
         moves += stats.collider_moves;
+        halvings += stats.halvings;
         for (i, was) in before.iter_mut().enumerate() {
             let now = side(&world, i);
             assert!(
@@ -128,7 +129,8 @@ fn a_fast_paddle_does_not_tunnel_through_the_sheet() {
             carried += 1;
         }
     }
-    assert_eq!(moves, 7 * 16);
+    // A halved substep moves the paddle three times: its first try and its two halves.
+    assert_eq!(moves, 7 * 16 + 2 * halvings);
     assert!((world.colliders[0].translation().z - 0.3).abs() < 1e-9);
     assert!(
         carried > 4,

@@ -336,6 +336,39 @@ fn the_tablecloth_lands_on_the_rim_without_a_strain_spike_at_long_substeps() {
     );
 }
 
+/// Issue 16: a substep is halved (up to three times, the default) where it would raise a
+/// stretch strain by more than half a percent, so at two substeps a frame the tablecloth's
+/// impact on the rim is taken in short steps and the rest of the bake in long ones. Measured at
+/// N = 20: two fixed substeps stretch it by 4.8 % at impact, halved 0.82 % (16 fixed substeps:
+/// 0.44 %), with 53 halvings: 306 solver substeps against 1 600. Fails if the halving does not
+/// fire, does not help, or fires every substep.
+#[test]
+fn halving_the_substeps_that_stretch_fast_keeps_the_impact_strain_at_a_fraction_of_the_solves() {
+    let fixed = bench::tablecloth(20, |s| {
+        s.solver.substeps = 2;
+        s.solver.max_halvings = 0;
+    })
+    .unwrap();
+    let halved = bench::tablecloth(20, |s| s.solver.substeps = 2).unwrap();
+    for r in [&fixed, &halved] {
+        eprintln!("{}", serde_json::to_string(r).unwrap());
+        assert!(r.unstable.is_none(), "{:?}", r.unstable);
+        assert!(r.max_penetration_m < 1e-3, "{}", r.max_penetration_m);
+    }
+    assert!(
+        fixed.max_strain > 0.03,
+        "two fixed substeps: {}",
+        fixed.max_strain
+    );
+    assert!(halved.max_strain < 0.012, "halved: {}", halved.max_strain);
+    assert!(
+        halved.halvings > 0 && halved.solver_substeps < 2 * fixed.solver_substeps,
+        "{} halvings, {} solver substeps",
+        halved.halvings,
+        halved.solver_substeps
+    );
+}
+
 /// Why resolution independence holds (the long test below bakes it): the 20 and 40 grids split
 /// to 3 cm edges are the 80 grid, vertex for vertex and triangle for triangle (positions to
 /// 1e-9 m; the quads' diagonals run the same way), so the bakes differ only in the vertices'

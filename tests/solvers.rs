@@ -11,7 +11,8 @@ fn settings(method: Method, substeps: usize, iterations: usize) -> SolverSetting
 /// (every parallel reduction runs in a fixed order, VBD colours are independent). The thread
 /// comparison bites for implicit Euler and VBD (4225 particles, past `MIN_PAR_LEN`, so their
 /// loops split; quasi-Newton has its own test); XPBD and explicit Euler have no parallel code,
-/// so for them only the run-to-run comparison says anything.
+/// so for them only the run-to-run comparison says anything. Each runs with the substep halving
+/// on (the default).
 #[test]
 fn every_solver_is_deterministic_across_thread_counts() {
     // Big enough (4225 particles) that the parallel paths do split the work.
@@ -26,13 +27,21 @@ fn every_solver_is_deterministic_across_thread_counts() {
             let loaded = scene.build(vec![mesh]).unwrap();
             let mut w = weft::bake::world(&loaded);
             // Past the first contact (frame 6).
+            let mut halvings = 0;
             for _ in 0..8 {
-                w.step_frame(0.04).unwrap();
+                halvings += w.step_frame(0.04).unwrap().halvings;
             }
-            w.cloths[0].state.positions.clone()
+            (w.cloths[0].state.positions.clone(), halvings)
         })
     };
+    // Implicit at 2 substeps is the default, whose halvings (at the impact) must not depend on
+    // the thread count either.
+    assert!(
+        run(Method::Implicit, 64, 2, 1).1 > 0,
+        "the impact halves substeps"
+    );
     for (method, n, substeps) in [
+        (Method::Implicit, 64, 2),
         (Method::Implicit, 64, 8),
         (Method::Vbd, 64, 4),
         (Method::Xpbd, 10, 16),

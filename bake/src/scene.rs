@@ -996,6 +996,9 @@ mod tests {
             ("iterations = 0", "iterations"),
             ("newton_iterations = 0", "newton_iterations"),
             ("tolerance = 2.0", "tolerance"),
+            ("max_halvings = 9", "max_halvings"),
+            ("max_strain_change = 0.0", "max_strain_change"),
+            ("max_strain_change = -0.01", "max_strain_change"),
         ] {
             // `[solver]` after the cloth's keys: its own table.
             let e = parse(&format!("[solver]\n{setting}\n"))

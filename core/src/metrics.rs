@@ -29,6 +29,49 @@ impl std::fmt::Display for StrainSite {
     }
 }
 
+/// Every stretch strain of the cloth, measured as `max_strain` measures them: per triangle the
+/// larger of its warp and weft elongation, or per edge `l/l₀ − 1` where the cloth has edge
+/// springs. `out` is resized to the count and reused (no allocation once it has its length).
+pub fn stretch_strains(model: &ClothModel, x: &[Vec3], out: &mut Vec<f64>) {
+    use crate::elements::condition;
+    use crate::model::Condition;
+    use rayon::prelude::*;
+    let te = &model.membrane;
+    if model.stretch().is_empty() && te.conditions.contains(&Condition::Warp) {
+        out.resize(te.len(), 0.0);
+        out.par_iter_mut()
+            .enumerate()
+            .with_min_len(crate::sparse::MIN_PAR_LEN)
+            .for_each(|(t, e)| {
+                let warp = condition(te, t, Condition::Warp, x).0;
+                let weft = condition(te, t, Condition::Weft, x).0;
+                *e = warp.max(weft);
+            });
+        return;
+    }
+    let s = &model.edges;
+    out.resize(s.len(), 0.0);
+    out.par_iter_mut()
+        .enumerate()
+        .with_min_len(crate::sparse::MIN_PAR_LEN)
+        .for_each(|(i, e)| {
+            *e = (x[s.b[i] as usize] - x[s.a[i] as usize]).norm() / s.rest_length[i] - 1.0;
+        });
+}
+
+/// The largest rise of any strain from `before` to `after` (as `stretch_strains` gives them);
+/// infinite where a strain is no longer a number.
+pub fn largest_rise(before: &[f64], after: &[f64]) -> f64 {
+    before.iter().zip(after).fold(0.0, |worst: f64, (b, a)| {
+        let rise = a - b;
+        if rise.is_nan() {
+            f64::INFINITY
+        } else {
+            worst.max(rise)
+        }
+    })
+}
+
 /// Largest stretch strain of the cloth and where it is: with edge springs `l/l₀ − 1` over the
 /// edges, with triangles `|w_u| − 1` and `|w_v| − 1` (the elongation of the warp and weft
 /// yarns), so that shear, which a woven fabric does at little force, does not count as strain.

@@ -20,6 +20,17 @@ pub struct Cloth {
     /// substep).
     pub self_collision: Option<SelfCollision>,
     solver: Box<dyn Solver>,
+    halving: Halving,
+}
+
+/// What a substep that may be halved keeps: the state to go back to, one per level of halving
+/// (the buffers are reused, so a bake allocates them once), and the stretch strains at the
+/// substep's start and end.
+#[derive(Default)]
+struct Halving {
+    saved: Vec<ClothState>,
+    before: Vec<f64>,
+    after: Vec<f64>,
 }
 
 impl Cloth {
@@ -39,6 +50,63 @@ impl Cloth {
                 &s.positions,
                 &mut s.fold_anchors,
             );
+        }
+    }
+
+    /// One substep, and how much it raised the cloth's fastest-rising stretch strain where
+    /// `measure` asks (else 0).
+    fn step_measured(
+        &mut self,
+        env: &Environment,
+        h: f64,
+        stats: &mut FrameStats,
+        measure: bool,
+    ) -> f64 {
+        if !measure {
+            self.step(env, h, stats);
+            return 0.0;
+        }
+        let halving = &mut self.halving;
+        metrics::stretch_strains(&self.model, &self.state.positions, &mut halving.before);
+        self.step(env, h, stats);
+        let halving = &mut self.halving;
+        metrics::stretch_strains(&self.model, &self.state.positions, &mut halving.after);
+        metrics::largest_rise(&halving.before, &halving.after)
+    }
+
+    /// Keeps the state to go back to at halving level `level`.
+    fn keep(&mut self, level: usize) {
+        let saved = &mut self.halving.saved;
+        if saved.len() <= level {
+            saved.resize_with(level + 1, || self.state.clone());
+        }
+        saved[level].clone_from(&self.state);
+    }
+
+    fn go_back(&mut self, level: usize) {
+        self.state.clone_from(&self.halving.saved[level]);
+    }
+
+    /// A substep of a cloth on its own (everything else stands still): taken again as two halves
+    /// where it raises a stretch strain by more than `max_change`, while `halvings` are left.
+    fn step_adaptive(
+        &mut self,
+        env: &Environment,
+        h: f64,
+        halvings: usize,
+        max_change: f64,
+        stats: &mut FrameStats,
+    ) {
+        if halvings > 0 {
+            self.keep(halvings - 1);
+        }
+        let rise = self.step_measured(env, h, stats, halvings > 0);
+        if halvings > 0 && rise > max_change {
+            stats.halvings += 1;
+            self.go_back(halvings - 1);
+            for _ in 0..2 {
+                self.step_adaptive(env, 0.5 * h, halvings - 1, max_change, stats);
+            }
         }
     }
 }
@@ -173,6 +241,9 @@ pub struct FrameStats {
     pub collider_moves: usize,
     /// Particle–triangle pairs the self-collision pass pushed apart (0 where it is off).
     pub self_collision_pairs: usize,
+    /// Substeps taken again as two halves (`SolverSettings::max_strain_change`); their first
+    /// try's work is in `work` too.
+    pub halvings: usize,
 }
 
 /// A cloth particle carried by a rigid body: a point fixed in the body's frame.
@@ -246,6 +317,9 @@ pub struct World {
     angle_scratch: Vec<f64>,
     reactions: Mutex<Vec<Reaction>>,
     start_velocities: Vec<Vec3>,
+    /// Per halving level: the moving colliders' motions and the attachments' velocities at the
+    /// substep's start, to go back to.
+    saved_motion: Vec<(Vec<Option<crate::collider::ColliderMotion>>, Vec<Vec3>)>,
 }
 
 impl World {
@@ -267,6 +341,7 @@ impl World {
             angle_scratch: Vec::new(),
             reactions: Mutex::new(Vec::new()),
             start_velocities: Vec::new(),
+            saved_motion: Vec::new(),
         }
     }
 
@@ -549,7 +624,104 @@ impl World {
             state,
             self_collision: None,
             solver,
+            halving: Halving::default(),
         });
+    }
+
+    /// One substep from `t0` to `t1` (`h` long) of a world where something moves: colliders
+    /// move, cloths step against them, bodies take the cloths' contact impulses and step. Where a
+    /// cloth's stretch strain rose by more than `max_strain_change` and `halvings` are left, the
+    /// cloths and colliders go back to `t0` before the bodies step, and the substep is taken as
+    /// two halves.
+    fn substep(&mut self, t0: f64, t1: f64, h: f64, halvings: usize, stats: &mut FrameStats) {
+        let level = halvings.checked_sub(1);
+        if let Some(level) = level {
+            self.keep(level);
+        }
+        let coupled = self.bodies.is_some();
+        self.air.time = t0;
+        if !self.wind_keys.is_empty() {
+            self.air.wind = self.wind_at(t0).into();
+        }
+        stats.collider_moves += self.move_colliders(t1, h);
+        if !self.attachments.is_empty() {
+            self.carry();
+        }
+        if !self.bindings.is_empty() {
+            self.follow(h);
+        }
+        {
+            let mut r = self.reactions.lock().unwrap();
+            r.clear();
+            r.resize(self.colliders.len(), Reaction::default());
+        }
+        let mut rise = 0.0f64;
+        for k in 0..self.cloths.len() {
+            let cloth = &mut self.cloths[k];
+            if coupled {
+                self.start_velocities.clear();
+                self.start_velocities
+                    .extend_from_slice(&cloth.state.velocities);
+            }
+            let env = Environment {
+                gravity: self.gravity,
+                colliders: &self.colliders,
+                air: self.air,
+                coupling: coupled.then(|| Coupling {
+                    start_velocities: &self.start_velocities,
+                    reactions: &self.reactions,
+                    h,
+                }),
+            };
+            rise = rise.max(cloth.step_measured(&env, h, stats, level.is_some()));
+            if coupled {
+                self.carried_reactions(k, h);
+            }
+        }
+        if let Some(level) = level.filter(|_| rise > self.settings.max_strain_change) {
+            stats.halvings += 1;
+            self.go_back(level);
+            let middle = 0.5 * (t0 + t1);
+            self.substep(t0, middle, 0.5 * h, level, stats);
+            self.substep(middle, t1, 0.5 * h, level, stats);
+            return;
+        }
+        if let Some(b) = &mut self.bodies {
+            let r = self.reactions.lock().unwrap();
+            b.step(&self.colliders, &r, h);
+            stats.rigid_body_steps += 1;
+        }
+    }
+
+    /// Keeps what a halved substep goes back to at halving level `level`: the cloths, the moving
+    /// colliders' motions, the attachments' velocities (the bodies have not stepped yet).
+    fn keep(&mut self, level: usize) {
+        for cloth in &mut self.cloths {
+            cloth.keep(level);
+        }
+        if self.saved_motion.len() <= level {
+            self.saved_motion.resize_with(level + 1, Default::default);
+        }
+        let (motions, velocities) = &mut self.saved_motion[level];
+        motions.clear();
+        motions.extend(self.colliders.iter().map(|c| c.moves().then(|| c.motion())));
+        velocities.clear();
+        velocities.extend(self.attachments.iter().map(|a| a.velocity));
+    }
+
+    fn go_back(&mut self, level: usize) {
+        for cloth in &mut self.cloths {
+            cloth.go_back(level);
+        }
+        let (motions, velocities) = &self.saved_motion[level];
+        for (c, m) in self.colliders.iter_mut().zip(motions) {
+            if let Some(m) = m {
+                c.set_motion(m);
+            }
+        }
+        for (a, v) in self.attachments.iter_mut().zip(velocities) {
+            a.velocity = *v;
+        }
     }
 
     /// Advances every cloth by one frame of `frame_time` seconds in `settings.substeps` substeps.
@@ -581,62 +753,21 @@ impl World {
                 air: self.air,
                 coupling: None,
             };
+            let (halvings, max_change) =
+                (self.settings.max_halvings, self.settings.max_strain_change);
             for cloth in &mut self.cloths {
                 for _ in 0..substeps {
-                    cloth.step(&env, h, &mut stats);
+                    cloth.step_adaptive(&env, h, halvings, max_change, &mut stats);
                 }
             }
             self.time += frame_time;
         } else {
             // Substep by substep: colliders move, cloths step against them, bodies take the
             // cloths' contact impulses and step.
-            let coupled = self.bodies.is_some();
             for s in 0..substeps {
                 let t0 = self.time + frame_time * s as f64 / substeps as f64;
                 let t1 = self.time + frame_time * (s + 1) as f64 / substeps as f64;
-                self.air.time = t0;
-                if !self.wind_keys.is_empty() {
-                    self.air.wind = self.wind_at(t0).into();
-                }
-                stats.collider_moves += self.move_colliders(t1, h);
-                if !self.attachments.is_empty() {
-                    self.carry();
-                }
-                if !self.bindings.is_empty() {
-                    self.follow(h);
-                }
-                {
-                    let mut r = self.reactions.lock().unwrap();
-                    r.clear();
-                    r.resize(self.colliders.len(), Reaction::default());
-                }
-                for k in 0..self.cloths.len() {
-                    let cloth = &mut self.cloths[k];
-                    if coupled {
-                        self.start_velocities.clear();
-                        self.start_velocities
-                            .extend_from_slice(&cloth.state.velocities);
-                    }
-                    let env = Environment {
-                        gravity: self.gravity,
-                        colliders: &self.colliders,
-                        air: self.air,
-                        coupling: coupled.then(|| Coupling {
-                            start_velocities: &self.start_velocities,
-                            reactions: &self.reactions,
-                            h,
-                        }),
-                    };
-                    cloth.step(&env, h, &mut stats);
-                    if coupled {
-                        self.carried_reactions(k, h);
-                    }
-                }
-                if let Some(b) = &mut self.bodies {
-                    let r = self.reactions.lock().unwrap();
-                    b.step(&self.colliders, &r, h);
-                    stats.rigid_body_steps += 1;
-                }
+                self.substep(t0, t1, h, self.settings.max_halvings, &mut stats);
             }
             self.time += frame_time;
         }

@@ -73,6 +73,25 @@ fn implicit(substeps: usize) -> SolverSettings {
     SolverSettings::of(Method::Implicit, substeps, 10)
 }
 
+/// z of the 1 cm plate's centre at `t`: still at −0.3 m until 0.1 s, then 5 m/s to +0.1 m.
+fn z(t: f64) -> f64 {
+    (-0.3 + 5.0 * (t - 0.1).max(0.0)).min(0.1)
+}
+
+/// The plate's corners at `t`.
+fn plate(t: f64) -> (Vec3, Vec3) {
+    let c = Vec3::new(0.0, 1.1, z(t));
+    let e = Vec3::new(0.1, 0.1, 0.005);
+    (c - e, c + e)
+}
+
+/// A 60 cm cotton sheet of `n` × `n` quads hung by its top edge in the plate's path.
+fn hanging_sheet(n: usize) -> ClothModel {
+    let mesh = sheet(n, n, |u, v| Vec3::new(-0.3 + 0.6 * v, 1.5 - 0.6 * u, 0.0));
+    let top = mesh.groups["edge_u0"].clone();
+    ClothModel::new(&mesh, &Material::cotton(), &top, BendingModel::default()).unwrap()
+}
+
 /// A 1 cm plate sweeps into a hanging cotton sheet at 5 m/s and on for 10 cm: 2.5 cm a
 /// substep (8 a frame), two and a half times its thickness. (At 4 substeps implicit Euler
 /// stretches the sheet past its limit on impact, as it does against the same plate keyframed
@@ -80,16 +99,7 @@ fn implicit(substeps: usize) -> SolverSettings {
 /// within its outline: the sheet is carried ahead of it.
 #[test]
 fn a_thin_plate_at_five_metres_a_second_does_not_pass_through_the_cloth() {
-    // z of the plate's centre: still at −0.3 m until 0.1 s, then 5 m/s to +0.1 m.
-    let z = |t: f64| (-0.3 + 5.0 * (t - 0.1).max(0.0)).min(0.1);
-    let plate = |t: f64| {
-        let c = Vec3::new(0.0, 1.1, z(t));
-        let e = Vec3::new(0.1, 0.1, 0.005);
-        (c - e, c + e)
-    };
-    let mesh = sheet(16, 16, |u, v| Vec3::new(-0.3 + 0.6 * v, 1.5 - 0.6 * u, 0.0));
-    let top = mesh.groups["edge_u0"].clone();
-    let model = ClothModel::new(&mesh, &Material::cotton(), &top, BendingModel::default()).unwrap();
+    let model = hanging_sheet(16);
     let mut w = World::new(
         Vec3::new(0.0, -9.81, 0.0),
         vec![animated_box("plate", 0.5, plate)],
@@ -248,4 +258,47 @@ fn a_rod_between_a_coarse_sheets_vertices_does_not_pass_through_it() {
             );
         }
     }
+}
+
+/// A halved substep where something moves (the world goes back: the cloth, and the colliders'
+/// poses and shapes) is two substeps of half its length: the plate sweeping into the sheet at
+/// 5 m/s, with XPBD (which carries nothing between substeps) at 8 substeps each halved once,
+/// against 16 substeps. The same to 1e-12 m (the halves' times are 0.5 (t₀ + t₁), the fixed
+/// substeps' t₀ + k h: they may differ in the last bit). Fails if the plate is not put back
+/// before the halves (it would move twice as far in the first half), or the cloth is not.
+#[test]
+fn a_halved_substep_against_a_moving_collider_is_two_half_substeps() {
+    let model = hanging_sheet(12);
+    let run = |substeps: usize, halvings: usize| {
+        let settings = SolverSettings {
+            max_halvings: halvings,
+            max_strain_change: f64::MIN_POSITIVE,
+            ..SolverSettings::of(Method::Xpbd, substeps, 10)
+        };
+        let mut w = World::new(
+            Vec3::new(0.0, -9.81, 0.0),
+            vec![animated_box("plate", 0.5, plate)],
+            settings,
+        );
+        w.add_cloth("sheet", model.clone());
+        let mut halved = 0;
+        for _ in 0..8 {
+            halved += w.step_frame(0.04).unwrap().halvings;
+        }
+        (w.cloths[0].state.positions.clone(), halved)
+    };
+    let (halved, count) = run(8, 1);
+    assert_eq!(count, 8 * 8, "every substep halves once");
+    let (fixed, _) = run(16, 0);
+    let worst = halved
+        .iter()
+        .zip(&fixed)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "{worst} m apart");
+    // The plate reached the sheet (frame 3 on), so the contacts were part of it.
+    assert!(
+        fixed.iter().any(|p| p.z > 0.01),
+        "the plate never met the sheet"
+    );
 }

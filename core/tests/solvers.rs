@@ -89,6 +89,13 @@ fn explicit_falls() {
 /// it is caught as unstable with a remedy.
 #[test]
 fn explicit_euler_fails_where_theory_says() {
+    // At fixed substeps: halving them where the strain runs away (the default) holds explicit
+    // Euler at up to 8 × its stable step (measured 1.8e-3 s against 2.3e-4 s), by stepping
+    // eighths.
+    let settings = |method, substeps, iterations| SolverSettings {
+        max_halvings: 0,
+        ..settings(method, substeps, iterations)
+    };
     let model = sheet_model(1e4, 0.0);
     let omega = highest_frequency(&model, &model.rest_positions);
     let analytic = 2.0 / omega;
@@ -319,4 +326,37 @@ fn the_rapier_peer_falls_and_hangs() {
 fn the_rapier_peer_stretches_as_the_material_says() {
     let stretch = references::static_stretch(&settings(Method::Rapier, 8, 10), 20).unwrap();
     assert!(stretch.relative_error < 0.05, "{stretch:?}");
+}
+
+/// `[solver] max_halvings`: a halved substep is two substeps of half its length, bit for bit.
+/// The swinging sheet with every substep halved once (a strain change of the smallest positive
+/// number halves any substep in which some yarn lengthens) is the same sheet at twice the
+/// substeps, for the solvers that carry nothing from one substep to the next (explicit Euler,
+/// XPBD). Fails if a halving does not put the cloth back where the substep began, steps the
+/// halves at the wrong length, or counts them wrong.
+#[test]
+fn a_halved_substep_is_two_substeps_of_half_its_length() {
+    let model = sheet_model(1e3, 0.0);
+    let run = |method: Method, substeps: usize, halvings: usize| {
+        let s = SolverSettings {
+            max_halvings: halvings,
+            max_strain_change: f64::MIN_POSITIVE,
+            ..settings(method, substeps, 10)
+        };
+        let mut w = World::new(Vec3::new(0.0, -9.81, 0.0), Vec::new(), s);
+        w.air = Air::vacuum();
+        w.add_cloth("sheet", model.clone());
+        let mut halved = 0;
+        for _ in 0..5 {
+            halved += w.step_frame(0.04).unwrap().halvings;
+        }
+        (w.cloths[0].state.positions.clone(), halved)
+    };
+    for (method, substeps) in [(Method::Explicit, 200), (Method::Xpbd, 8)] {
+        let (halved, count) = run(method, substeps, 1);
+        assert_eq!(count, 5 * substeps, "{method:?}: every substep halves once");
+        let (fixed, none) = run(method, 2 * substeps, 0);
+        assert_eq!(none, 0);
+        assert_eq!(halved, fixed, "{method:?}");
+    }
 }

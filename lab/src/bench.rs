@@ -39,6 +39,10 @@ pub struct BenchResult {
     pub final_kinetic_energy_j: f64,
     /// Newton iterations and contacts (particle and edge) summed over the run.
     pub newton_iterations: usize,
+    /// Substeps taken again as two halves (`[solver] max_halvings`), and every substep the
+    /// solver took, the halved ones' first tries included.
+    pub halvings: usize,
+    pub solver_substeps: usize,
     /// `None` when stable, else the reason it stopped.
     pub unstable: Option<String>,
 }
@@ -82,6 +86,7 @@ pub fn tablecloth_specimen(
     let dt = 1.0 / loaded.scene.fps;
     let (mut max_penetration, mut max_strain, mut iterations) = (0.0f64, 0.0f64, 0);
     let (mut peak_kinetic, mut newton) = (0.0f64, 0);
+    let (mut halvings, mut solver_substeps) = (0, 0);
     let mut unstable = None;
     let (wall0, cpu0) = (Instant::now(), cpu_seconds());
     let mut measure = std::time::Duration::ZERO;
@@ -90,6 +95,8 @@ pub fn tablecloth_specimen(
             Ok(s) => {
                 iterations += s.work.linear_iterations;
                 newton += s.work.newton_iterations;
+                halvings += s.halvings;
+                solver_substeps += s.work.substeps;
                 max_strain = max_strain.max(s.max_strain);
             }
             Err(e) => {
@@ -134,6 +141,8 @@ pub fn tablecloth_specimen(
         peak_kinetic_energy_j: peak_kinetic,
         final_kinetic_energy_j: c.state.kinetic_energy(&c.model),
         newton_iterations: newton,
+        halvings,
+        solver_substeps,
         unstable,
     };
     Ok((result, positions))

@@ -58,10 +58,13 @@ pub struct ChartPoint {
 /// static references) give XPBD the small steps it needs to reach a stiff strip's shape; on
 /// the tablecloth, whose cloth is still moving, it climbs in iterations as well.
 pub fn ladder(method: Method, stable_substeps: usize, settling: bool) -> Vec<SolverSettings> {
+    // Fixed substeps: the ladder charts what a step length costs and gives, so none is halved
+    // (`max_halvings`, the default's adaptive step, would move the points along it).
     let with = |substeps: usize, iterations: usize| SolverSettings {
         method,
         substeps,
         iterations,
+        max_halvings: 0,
         ..Default::default()
     };
     match method {

@@ -55,15 +55,19 @@ pub fn run(methods: &[Method]) -> Vec<Cell> {
             &model,
             &SolverSettings {
                 substeps: 2048,
+                max_halvings: 0,
                 ..Default::default()
             },
         )
         .expect("the converged run is stable");
         for &method in methods {
             for &s in &substeps {
+                // At a fixed step: the map is of where each step length fails, which a halved
+                // substep would hide.
                 let settings = SolverSettings {
                     method,
                     substeps: s,
+                    max_halvings: 0,
                     ..Default::default()
                 };
                 let (verdict, error) = match swing(&model, &settings) {

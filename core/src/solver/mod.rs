@@ -348,13 +348,23 @@ impl Method {
     }
 }
 
+/// The most halvings `max_halvings` may ask for.
+pub const MAX_HALVINGS: usize = 8;
+
 /// Solver settings shared by scene files and the command line.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
     pub method: Method,
-    /// Substeps per frame.
+    /// Substeps per frame (each halved where it changes a strain too fast, below).
     pub substeps: usize,
+    /// A substep that changes any stretch strain (l/l₀ − 1 of a yarn or an edge) by more than
+    /// this is taken again as two halves, each of which may be halved again, at most
+    /// `max_halvings` times: the step follows the cloth's fastest stretching (an impact, a
+    /// jerk), and a cloth that moves smoothly pays for its `substeps` alone.
+    pub max_strain_change: f64,
+    /// At most this many halvings of a substep (0: every substep as it is).
+    pub max_halvings: usize,
     /// Relative residual at which the linear solve stops.
     pub tolerance: f64,
     /// Most linear iterations per Newton iteration.
@@ -373,6 +383,8 @@ impl Default for SolverSettings {
         SolverSettings {
             method: Method::Implicit,
             substeps: 16,
+            max_strain_change: 0.005,
+            max_halvings: 3,
             tolerance: 1e-3,
             max_iterations: 200,
             newton_iterations: 1,
@@ -404,6 +416,25 @@ impl SolverSettings {
         ];
         if let Some((key, _)) = counts.iter().find(|(_, n)| *n == 0) {
             return Some((key, "must be at least 1".into()));
+        }
+        if self.max_halvings > MAX_HALVINGS {
+            return Some((
+                "max_halvings",
+                format!(
+                    "must be at most {MAX_HALVINGS} (a substep split {} ways), not {}",
+                    1 << MAX_HALVINGS,
+                    self.max_halvings
+                ),
+            ));
+        }
+        if !(self.max_strain_change > 0.0 && self.max_strain_change.is_finite()) {
+            return Some((
+                "max_strain_change",
+                format!(
+                    "must be a positive strain (0.005 is half a percent), not {}",
+                    self.max_strain_change
+                ),
+            ));
         }
         for (key, t) in [
             ("tolerance", self.tolerance),
