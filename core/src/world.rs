@@ -753,9 +753,13 @@ impl World {
                 air: self.air,
                 coupling: None,
             };
-            let (halvings, max_change) =
-                (self.settings.max_halvings, self.settings.max_strain_change);
+            let max_change = self.settings.max_strain_change;
             for cloth in &mut self.cloths {
+                let halvings = if cloth.solver.steps_from_the_state() {
+                    self.settings.max_halvings
+                } else {
+                    0
+                };
                 for _ in 0..substeps {
                     cloth.step_adaptive(&env, h, halvings, max_change, &mut stats);
                 }
@@ -763,11 +767,17 @@ impl World {
             self.time += frame_time;
         } else {
             // Substep by substep: colliders move, cloths step against them, bodies take the
-            // cloths' contact impulses and step.
+            // cloths' contact impulses and step. The world goes back as a whole, so it halves
+            // only where every cloth's solver can go back.
+            let halvings = if self.cloths.iter().all(|c| c.solver.steps_from_the_state()) {
+                self.settings.max_halvings
+            } else {
+                0
+            };
             for s in 0..substeps {
                 let t0 = self.time + frame_time * s as f64 / substeps as f64;
                 let t1 = self.time + frame_time * (s + 1) as f64 / substeps as f64;
-                self.substep(t0, t1, h, self.settings.max_halvings, &mut stats);
+                self.substep(t0, t1, h, halvings, &mut stats);
             }
             self.time += frame_time;
         }

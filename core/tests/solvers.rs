@@ -360,3 +360,26 @@ fn a_halved_substep_is_two_substeps_of_half_its_length() {
         assert_eq!(halved, fixed, "{method:?}");
     }
 }
+
+/// The rapier peer steps a world of its own, which a halved substep could not send back, so it
+/// steps fixed substeps whatever `max_halvings` says. Fails if it is halved: the halves would
+/// go on from the rejected try's particles, and the sheet would swing elsewhere.
+#[test]
+fn the_rapier_peer_is_never_halved() {
+    let model = sheet_model(1e3, 0.0);
+    let with = |halvings: usize| SolverSettings {
+        max_halvings: halvings,
+        max_strain_change: f64::MIN_POSITIVE,
+        ..settings(Method::Rapier, 4, 10)
+    };
+    let (halved, fixed) = (
+        swing(&model, &with(3)).unwrap(),
+        swing(&model, &with(0)).unwrap(),
+    );
+    let apart = halved
+        .iter()
+        .zip(&fixed)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(apart == 0.0, "the sheets end {apart} m apart");
+}

@@ -271,6 +271,12 @@ pub trait Solver: Send {
     }
     /// Puts back what `carried` gave.
     fn restore(&mut self, _carried: &Carried) {}
+    /// Whether the solver steps from the cloth's state as it finds it, so that a substep can be
+    /// taken again from the state it started at (`SolverSettings::max_halvings`). A solver that
+    /// steps a world of its own (the rapier peer) cannot be sent back, and steps fixed substeps.
+    fn steps_from_the_state(&self) -> bool {
+        true
+    }
 }
 
 /// A solver's state that outlives a substep, as plain numbers (see `Solver::carried`).

@@ -127,6 +127,11 @@ impl Solver for RapierCloth {
         None
     }
 
+    /// Rapier keeps the particles in its own world: a halved substep could not send it back.
+    fn steps_from_the_state(&self) -> bool {
+        false
+    }
+
     fn step(
         &mut self,
         model: &ClothModel,
