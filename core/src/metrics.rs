@@ -37,7 +37,7 @@ pub fn stretch_strains(model: &ClothModel, x: &[Vec3], out: &mut Vec<f64>) {
     use crate::model::Condition;
     use rayon::prelude::*;
     let te = &model.membrane;
-    if model.stretch().is_empty() && te.conditions.contains(&Condition::Warp) {
+    if measures_yarns(model) {
         out.resize(te.len(), 0.0);
         out.par_iter_mut()
             .enumerate()
@@ -54,9 +54,20 @@ pub fn stretch_strains(model: &ClothModel, x: &[Vec3], out: &mut Vec<f64>) {
     out.par_iter_mut()
         .enumerate()
         .with_min_len(crate::sparse::MIN_PAR_LEN)
-        .for_each(|(i, e)| {
-            *e = (x[s.b[i] as usize] - x[s.a[i] as usize]).norm() / s.rest_length[i] - 1.0;
-        });
+        .for_each(|(i, e)| *e = edge_strain(s, i, x));
+}
+
+/// Whether the cloth's stretch strains are its yarns' (triangles with warp and weft
+/// conditions, no edge springs) rather than its edges'.
+fn measures_yarns(model: &ClothModel) -> bool {
+    use crate::model::Condition;
+    model.stretch().is_empty() && model.membrane.conditions.contains(&Condition::Warp)
+}
+
+/// `l/l₀ − 1` of edge `i`.
+#[inline]
+fn edge_strain(s: &crate::model::Springs, i: usize, x: &[Vec3]) -> f64 {
+    (x[s.b[i] as usize] - x[s.a[i] as usize]).norm() / s.rest_length[i] - 1.0
 }
 
 /// The largest rise of any strain from `before` to `after` (as `stretch_strains` gives them);
@@ -79,7 +90,7 @@ pub fn max_strain(model: &ClothModel, x: &[Vec3]) -> (f64, StrainSite) {
     use crate::elements::condition;
     use crate::model::Condition;
     let te = &model.membrane;
-    if model.stretch().is_empty() && te.conditions.contains(&Condition::Warp) {
+    if measures_yarns(model) {
         let mut worst = (f64::NEG_INFINITY, 0, false);
         'search: for t in 0..te.len() {
             for (c, weft) in [(Condition::Warp, false), (Condition::Weft, true)] {
@@ -112,7 +123,7 @@ pub fn max_edge_strain(model: &ClothModel, x: &[Vec3]) -> (f64, usize) {
     let s = &model.edges;
     let mut worst = (f64::NEG_INFINITY, 0);
     for i in 0..s.len() {
-        let strain = (x[s.b[i] as usize] - x[s.a[i] as usize]).norm() / s.rest_length[i] - 1.0;
+        let strain = edge_strain(s, i, x);
         if strain > worst.0 || strain.is_nan() {
             worst = (strain, i);
             if strain.is_nan() {

@@ -29,8 +29,11 @@ pub struct Cloth {
 #[derive(Default)]
 struct Halving {
     saved: Vec<ClothState>,
+    /// The strains of the current state (when `known`), and of the one before the last
+    /// measured substep.
+    now: Vec<f64>,
     before: Vec<f64>,
-    after: Vec<f64>,
+    known: bool,
 }
 
 impl Cloth {
@@ -54,7 +57,8 @@ impl Cloth {
     }
 
     /// One substep, and how much it raised the cloth's fastest-rising stretch strain where
-    /// `measure` asks (else 0).
+    /// `measure` asks (else 0). The strains it ends with are those the next one starts from, so
+    /// a run of measured substeps measures once each.
     fn step_measured(
         &mut self,
         env: &Environment,
@@ -64,14 +68,23 @@ impl Cloth {
     ) -> f64 {
         if !measure {
             self.step(env, h, stats);
+            self.forget_strains();
             return 0.0;
         }
-        let halving = &mut self.halving;
-        metrics::stretch_strains(&self.model, &self.state.positions, &mut halving.before);
+        if !self.halving.known {
+            metrics::stretch_strains(&self.model, &self.state.positions, &mut self.halving.now);
+        }
         self.step(env, h, stats);
         let halving = &mut self.halving;
-        metrics::stretch_strains(&self.model, &self.state.positions, &mut halving.after);
-        metrics::largest_rise(&halving.before, &halving.after)
+        std::mem::swap(&mut halving.now, &mut halving.before);
+        metrics::stretch_strains(&self.model, &self.state.positions, &mut halving.now);
+        halving.known = true;
+        metrics::largest_rise(&halving.before, &halving.now)
+    }
+
+    /// The state changed other than by a measured substep: its strains are to be measured again.
+    fn forget_strains(&mut self) {
+        self.halving.known = false;
     }
 
     /// Keeps the state to go back to at halving level `level`.
@@ -83,8 +96,13 @@ impl Cloth {
         saved[level].clone_from(&self.state);
     }
 
+    /// Back to the state kept at `level`, which the substep just measured started from (the
+    /// world's path forgets those strains again where attachments or bindings move the cloth
+    /// before a substep).
     fn go_back(&mut self, level: usize) {
-        self.state.clone_from(&self.halving.saved[level]);
+        let halving = &mut self.halving;
+        self.state.clone_from(&halving.saved[level]);
+        std::mem::swap(&mut halving.now, &mut halving.before);
     }
 
     /// A substep of a cloth on its own (everything else stands still): taken again as two halves
@@ -650,6 +668,9 @@ impl World {
         if !self.bindings.is_empty() {
             self.follow(h);
         }
+        if !self.attachments.is_empty() || !self.bindings.is_empty() {
+            self.cloths.iter_mut().for_each(Cloth::forget_strains);
+        }
         {
             let mut r = self.reactions.lock().unwrap();
             r.clear();
@@ -738,6 +759,8 @@ impl World {
         let h = frame_time / substeps as f64;
         let mut stats = FrameStats::default();
         self.frame += 1;
+        // Whatever was done to the cloths between frames, their strains are measured afresh.
+        self.cloths.iter_mut().for_each(Cloth::forget_strains);
         let moving = self.bodies.is_some()
             || self
                 .colliders
