@@ -403,10 +403,13 @@ strip.weft.role = "CLOTH"
 strip.weft.pin_group = "pin"
 strip.weft.pin_to = carrier
 before = world_points(strip, evaluated=False)[chosen]
+check(scene.weft.max_halvings == -1, "the panel leaves the halving to weft's default")
+scene.weft.max_halvings = 0
 result, _ = bake()
 check(result == {"FINISHED"}, "a cloth pinned to a collider bakes")
 toml = open(os.path.join(bpy.path.abspath(scene.weft.cache_dir), "scene.toml")).read()
 check('attach = [{ collider = "Cube"' in toml, "the pins go to weft as held on the collider")
+check("max_halvings = 0" in toml, "the panel's Max Halvings goes to the scene's [solver]")
 scene.frame_set(scene.frame_end)
 after = world_points(strip)[chosen]
 moved = after - before

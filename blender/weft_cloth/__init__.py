@@ -128,6 +128,10 @@ class WeftSceneSettings(bpy.types.PropertyGroup):
     method: EnumProperty(name="Solver", items=METHODS, default="DEFAULT")
     substeps: IntProperty(name="Substeps", default=0, min=0, soft_max=64,
                           description="Substeps per frame (0: the solver's default)")
+    max_halvings: IntProperty(name="Max Halvings", default=-1, min=-1, max=8,
+                              description="Take a substep that stretches the cloth by more than "
+                                          "half a percent again as two halves, at most this many "
+                                          "times (-1: the default, 3; 0: fixed substeps)")
     cache_dir: StringProperty(name="Cache Folder", default="//weft_cache", subtype="DIR_PATH",
                               description="Where the scene, its meshes and the caches are written")
     is_baking: BoolProperty(default=False)
@@ -400,6 +404,7 @@ def draw_bake(layout, context):
     box.label(text="Bake (whole scene)")
     box.prop(settings, "method")
     box.prop(settings, "substeps")
+    box.prop(settings, "max_halvings")
     box.prop(settings, "cache_dir")
     row = box.row(align=True)
     row.operator("weft.bake", icon="PHYSICS")

@@ -322,6 +322,8 @@ def write_scene(context, directory):
         solver["method"] = settings.method.lower().replace("_", "-")
     if settings.substeps > 0:
         solver["substeps"] = settings.substeps
+    if settings.max_halvings >= 0:
+        solver["max_halvings"] = settings.max_halvings
     tables = {"output": {"formats": ["pc2"], "up": "z", "scale": 1.0 / s}}
     if solver:
         tables = {"solver": solver, **tables}
