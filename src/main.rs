@@ -5,7 +5,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use weft::scene::{LoadedScene, Scene};
 use weft::{bake, bench, demo};
-use weft_core::Method;
+use weft_core::{Linearisation, Method};
 use weft_exporters::{Format, Up};
 
 /// `weft --version`: the version and the bake protocol that `--progress json` speaks.
@@ -315,6 +315,10 @@ struct SolverArgs {
     /// Relative residual at which conjugate gradients stop (implicit).
     #[arg(long)]
     tolerance: Option<f64>,
+    /// Where the first Newton iterate linearises the forces (implicit): start (x₀) or
+    /// prediction (x₀ + h v₀, nearer where a long step lands).
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(Linearisation::ALL.map(Linearisation::name)))]
+    linearise_at: Option<String>,
 }
 
 /// A comma-separated list of solver names.
@@ -344,6 +348,12 @@ impl SolverArgs {
         solver.max_strain_change = self.max_strain_change.unwrap_or(solver.max_strain_change);
         solver.newton_iterations = self.newton_iterations.unwrap_or(solver.newton_iterations);
         solver.tolerance = self.tolerance.unwrap_or(solver.tolerance);
+        if let Some(name) = &self.linearise_at {
+            solver.linearise_at = Linearisation::ALL
+                .into_iter()
+                .find(|l| l.name() == name)
+                .unwrap_or_default();
+        }
         // The scene's own values were checked when it was read: what is wrong now is a flag's.
         if let Some((key, must)) = solver.invalid() {
             bail!("--{} {must}", key.replace('_', "-"));

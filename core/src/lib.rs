@@ -25,7 +25,7 @@ pub use collider::{Collider, ColliderShape, Key, Track, VertexAnimation};
 pub use material::Material;
 pub use mesh::{MeshIssue, TriMesh};
 pub use model::{BendingModel, ClothModel, ModelError};
-pub use solver::{Air, Method, Solver, SolverSettings, StepStats};
+pub use solver::{Air, Linearisation, Method, Solver, SolverSettings, StepStats};
 pub use state::ClothState;
 pub use world::{FrameStats, Remedy, StabilityLimits, Unstable, World};
 

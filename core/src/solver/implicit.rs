@@ -16,7 +16,7 @@
 
 use rayon::prelude::*;
 
-use super::{Environment, Solver, StepStats};
+use super::{Environment, Linearisation, Solver, StepStats};
 use crate::contact::{self, Contacts, STICK_SPEED};
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, Lists, MIN_PAR_LEN};
@@ -42,6 +42,7 @@ pub struct ImplicitEuler {
     max_iterations: usize,
     newton_iterations: usize,
     newton_tolerance: f64,
+    linearise_at: Linearisation,
     pattern: BlockPattern,
     /// Slots of every mesh edge (for edge contacts; the triangles put every edge in the pattern).
     edge_slots: Vec<[u32; 4]>,
@@ -174,6 +175,7 @@ impl ImplicitEuler {
         max_iterations: usize,
         newton_iterations: usize,
         newton_tolerance: f64,
+        linearise_at: Linearisation,
     ) -> Self {
         let n = model.particle_count();
         let springs = [model.stretch(), &model.bend_springs];
@@ -224,6 +226,7 @@ impl ImplicitEuler {
             max_iterations,
             newton_iterations: newton_iterations.max(1),
             newton_tolerance,
+            linearise_at,
             pattern,
             edge_slots,
             values: vec![Block::zeros(); nnz],
@@ -518,8 +521,9 @@ impl Solver for ImplicitEuler {
         let (mut first_target, mut redo) = (0.0, false);
         let colliders = !env.colliders.is_empty();
         // Newton on M(v₁ − v₀) = h f(x₁) + h M g − h D v₁: the first iterate linearises f at x₀
-        // (Baraff–Witkin's one step); later ones at the current x₁, until the update moves no
-        // particle by more than `newton_tolerance` of the shortest edge.
+        // (Baraff–Witkin's one step), or with `Linearisation::Prediction` at x₀ + h v₀ (Newton
+        // from v₁ = v₀); later ones at the current x₁, until the update moves no particle by
+        // more than `newton_tolerance` of the shortest edge.
         // A = M + (½h² + h β) K + h D_air, the air's drag linearised at v₀ (f = −D_air v).
         let scale = 0.5 * h * h + h * beta;
         let mut first = true;
@@ -535,12 +539,13 @@ impl Solver for ImplicitEuler {
                     self.predict(model, x0, v0, h);
                 }
             } else {
-                first = newton == 0;
+                first = newton == 0 && self.linearise_at == Linearisation::Start;
                 if first {
                     // rhs = h (f + M g) − h (β + h) K v₀.
                     self.assemble(model, x0, v0, anchors, beta + h, h, scale, &g);
                 } else {
-                    // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀).
+                    // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀) (at the prediction,
+                    // v₁ = v₀ and x₁ = x₀ + h v₀).
                     self.predict(model, x0, v0, h);
                     let (x1, v1) = (
                         std::mem::take(&mut self.x1),
@@ -633,8 +638,9 @@ impl Solver for ImplicitEuler {
                 self.values[d] += tangent * (h * ct);
                 self.rhs[i] -= tangent * (self.velocity[i] - vs) * (h * ct);
             }
-            if !first && !redo {
-                // A correction: start it from zero (a redone solve starts from its last answer).
+            if newton > 0 && !redo {
+                // A correction: start it from zero (a redone solve starts from its last answer;
+                // a first solve, from the last substep's Δv).
                 self.dv.iter_mut().for_each(|d| *d = Vec3::zeros());
             }
             // A solve redone for contacts that joined is a local correction: it needs the
@@ -647,7 +653,7 @@ impl Solver for ImplicitEuler {
             };
             let (its, target) = self.solve(&model.pinned, floor);
             iterations += its;
-            if first && !redo {
+            if newton == 0 && !redo {
                 first_target = target;
             }
             newton += 1;
@@ -717,6 +723,65 @@ mod tests {
     use super::*;
     use crate::solver::fixtures::curved_cases;
 
+    /// One long step (40 ms, a frame at 25 fps) of a 1 m cotton sheet swinging down about its
+    /// pinned edge at 4 rad/s: the rotation carries each row along an arc, which the forces
+    /// linearised at the start (x₀) miss by the edges' turn, and those linearised at the inertial
+    /// prediction x₀ + h v₀ miss by less. Each one-iterate step is compared with the same step
+    /// solved to Newton's convergence; fails if `Linearisation::Prediction` does not start
+    /// Newton from v₁ = v₀ (then it is the start's step, or worse).
+    #[test]
+    fn a_long_step_linearised_at_the_prediction_lands_nearer_newtons_answer() {
+        use crate::material::Material;
+        let mesh = crate::mesh::sheet(12, 12, |u, v| Vec3::new(u, 1.0, v));
+        let edge: Vec<u32> = (0..mesh.positions.len() as u32)
+            .filter(|&i| mesh.positions[i as usize].z < 1e-9)
+            .collect();
+        let model = ClothModel::new(&mesh, &Material::cotton(), &edge, Default::default()).unwrap();
+        let env = Environment {
+            gravity: Vec3::new(0.0, -9.81, 0.0),
+            colliders: &[],
+            air: crate::Air::vacuum(),
+            coupling: None,
+        };
+        let mut start = ClothState::at_rest(&model);
+        for (v, p) in start.velocities.iter_mut().zip(&mesh.positions) {
+            // ω × r about the pinned edge (the x axis at y = 1), ω = 4 rad/s: down at 4 z m/s.
+            *v = Vec3::new(0.0, -4.0 * p.z, 0.0);
+        }
+        for &i in &edge {
+            start.velocities[i as usize] = Vec3::zeros();
+        }
+        let h = 0.04;
+        let step = |linearise_at, newton, tolerance| {
+            let mut solver =
+                ImplicitEuler::new(&model, tolerance, 10_000, newton, 1e-9, linearise_at);
+            let mut state = start.clone();
+            solver.step(&model, &mut state, &env, h);
+            state.positions
+        };
+        let converged = step(Linearisation::Start, 50, 1e-10);
+        let again = step(Linearisation::Prediction, 50, 1e-10);
+        let off = |x: &[Vec3], y: &[Vec3]| {
+            x.iter()
+                .zip(y)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max)
+        };
+        assert!(
+            off(&converged, &again) < 1e-6,
+            "Newton converges to one answer from either start"
+        );
+        let (at_start, at_prediction) = (
+            off(&step(Linearisation::Start, 1, 1e-10), &converged),
+            off(&step(Linearisation::Prediction, 1, 1e-10), &converged),
+        );
+        eprintln!("one iterate off Newton's answer: {at_start:.3e} m at the start, {at_prediction:.3e} m at the prediction");
+        assert!(
+            at_prediction < 0.5 * at_start,
+            "at the prediction {at_prediction:.3e} m off, at the start {at_start:.3e} m"
+        );
+    }
+
     /// The path contacts behind the speculative ones: a strip 1 m long, stretched by 10 %, whose
     /// ends (outside a 20 cm bar under its middle, 5 mm below it) are driven down at 3 m/s. At
     /// rest, the middle predicts no contact; in one step of 10 ms the tension drags it into the
@@ -757,7 +822,7 @@ mod tests {
         for &i in &ends {
             state.velocities[i as usize] = Vec3::new(0.0, -3.0, 0.0);
         }
-        let mut solver = ImplicitEuler::new(&model, 1e-6, 1000, 1, 1e-3);
+        let mut solver = ImplicitEuler::new(&model, 1e-6, 1000, 1, 1e-3, Linearisation::Start);
         let stats = solver.step(&model, &mut state, &env, 0.01);
         assert_eq!(
             stats.newton_iterations, 2,
@@ -792,7 +857,7 @@ mod tests {
             let (m, x, label) = (&case.model, &case.x, &case.label);
             let n = m.particle_count();
             let zero = vec![Vec3::zeros(); n];
-            let mut solver = ImplicitEuler::new(m, 1e-3, 100, 1, 1e-3);
+            let mut solver = ImplicitEuler::new(m, 1e-3, 100, 1, 1e-3, Linearisation::Start);
             solver.assemble(m, x, &zero, &case.anchors, 0.0, 1.0, 1.0, &Vec3::zeros());
             let dir: Vec<Vec3> = (0..n)
                 .map(|i| {

@@ -357,6 +357,31 @@ impl Method {
 /// The most halvings `max_halvings` may ask for.
 pub const MAX_HALVINGS: usize = 8;
 
+/// Where implicit Euler's first Newton iterate linearises the forces (`[solver] linearise_at`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Linearisation {
+    /// At the substep's start x₀ (Baraff & Witkin 1998).
+    #[default]
+    Start,
+    /// At the inertial prediction x₀ + h v₀, which a long step lands nearer: Newton's first
+    /// iterate from v₁ = v₀, at the same cost. Keep the halving on with it: from a prediction
+    /// deep in a collider or far stretched, one iterate can overshoot (the tablecloth at
+    /// N = 20 and two fixed substeps goes unstable at frame 22).
+    Prediction,
+}
+
+impl Linearisation {
+    pub const ALL: [Linearisation; 2] = [Linearisation::Start, Linearisation::Prediction];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Linearisation::Start => "start",
+            Linearisation::Prediction => "prediction",
+        }
+    }
+}
+
 /// Solver settings shared by scene files and the command line.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -382,6 +407,8 @@ pub struct SolverSettings {
     /// Newton stops once its update moves no particle by more than this fraction of the
     /// shortest edge.
     pub newton_tolerance: f64,
+    /// Where implicit Euler's first Newton iterate linearises the forces.
+    pub linearise_at: Linearisation,
 }
 
 impl Default for SolverSettings {
@@ -396,6 +423,7 @@ impl Default for SolverSettings {
             newton_iterations: 1,
             newton_tolerance: 1e-3,
             iterations: 10,
+            linearise_at: Linearisation::Start,
         }
     }
 }
@@ -473,6 +501,7 @@ impl SolverSettings {
                 self.max_iterations,
                 self.newton_iterations,
                 self.newton_tolerance,
+                self.linearise_at,
             )),
         }
     }
