@@ -1,9 +1,12 @@
 //! Implicit Euler in the manner of Baraff & Witkin 1998, with Newton iterations. The velocity
 //! is backward Euler, v₁ = v₀ + h M⁻¹ f(x₁, v₁); the position takes the mean of the two
 //! velocities, x₁ = x₀ + ½ h (v₀ + v₁) (Newmark with γ = 1, β = ½). That keeps backward
-//! Euler's unconditional stability and its damping of stiff modes (the amplification goes to
-//! zero as h ω → ∞), and is exact where backward Euler is not: under a constant force (free fall
-//! has no time-step error) and at rest (a cloth in static equilibrium has zero velocity). One
+//! Euler's unconditional stability and is exact where backward Euler is not: under a constant
+//! force (free fall has no time-step error) and at rest (a cloth in static equilibrium has zero
+//! velocity). It does not keep backward Euler's damping of stiff modes: as h ω → ∞ a mode's
+//! position goes to zero, but its velocity is multiplied by −(h − 2β)/(h + 2β) a substep, β the
+//! Rayleigh damping (alternating in sign where h > 2β; 0.23 in size at 16 substeps a frame, 0.67
+//! at 2, with β = 2 ms; Newmark with γ = 2β_N has no high-frequency dissipation of its own). One
 //! linearisation at x₀ gives Baraff–Witkin's system with ½ h² in place of h²:
 //!
 //!   (M + h D + ½ h² K) Δv = h (f(x₀) + M g − D v₀ − h K v₀),   D = β K (Rayleigh damping),
@@ -780,6 +783,67 @@ mod tests {
             at_prediction < 0.5 * at_start,
             "at the prediction {at_prediction:.3e} m off, at the start {at_start:.3e} m"
         );
+    }
+
+    /// What the step does to a stiff mode (h ω ≫ 1): a strip 10 cm long, pinned along one end,
+    /// its free end started along the strip at 1 cm/s, no gravity, 20 ms substeps (its stretch
+    /// modes far stiffer than that). The step's eigenvalues tend to 0 and −(h − 2β)/(h + 2β) (β the
+    /// Rayleigh damping): positions go to zero, while what is left of the velocity alternates
+    /// in sign and shrinks by |h − 2β|/(h + 2β) a substep, by nothing without Rayleigh damping
+    /// (Newmark with γ = 2β_N = 1 has no high-frequency dissipation of its own). Measured
+    /// within 0.03 (the finite h ω) at β = 0, 2 and 5 ms; fails if the position update or
+    /// the damping's place in the system changes.
+    #[test]
+    fn a_stiff_mode_alternates_and_only_the_rayleigh_damping_shrinks_it() {
+        use crate::material::Material;
+        let mesh = crate::mesh::sheet(4, 1, |u, v| Vec3::new(0.1 * u, 1.0, 0.02 * v));
+        let pinned: Vec<u32> = (0..mesh.positions.len() as u32)
+            .filter(|&i| mesh.positions[i as usize].x < 1e-9)
+            .collect();
+        let env = Environment {
+            gravity: Vec3::zeros(),
+            colliders: &[],
+            air: crate::Air::vacuum(),
+            coupling: None,
+        };
+        let h = 0.02;
+        for beta in [0.0, 2e-3, 5e-3] {
+            let material = Material {
+                damping: beta,
+                bending_hysteresis: 0.0,
+                ..Material::cotton()
+            };
+            let model = ClothModel::new(&mesh, &material, &pinned, Default::default()).unwrap();
+            let mut state = ClothState::at_rest(&model);
+            for (v, p) in state.velocities.iter_mut().zip(&mesh.positions) {
+                if p.x > 0.099 {
+                    *v = Vec3::new(0.01, 0.0, 0.0);
+                }
+            }
+            let mut solver = ImplicitEuler::new(&model, 1e-12, 1000, 1, 1e-3, Linearisation::Start);
+            // Two steps to leave the start's mix of modes, then the ratio of one substep's
+            // velocity to the last's.
+            let mut last = Vec::new();
+            let mut ratio = 0.0;
+            for _ in 0..4 {
+                last.clone_from(&state.velocities);
+                solver.step(&model, &mut state, &env, h);
+                let dot: f64 = state
+                    .velocities
+                    .iter()
+                    .zip(&last)
+                    .map(|(a, b)| a.dot(b))
+                    .sum();
+                let norm: f64 = last.iter().map(|v| v.norm_squared()).sum();
+                ratio = dot / norm;
+            }
+            let expected = -(h - 2.0 * beta) / (h + 2.0 * beta);
+            eprintln!("β = {beta} s: velocity ratio a substep {ratio:.4}, expected {expected:.4}");
+            assert!(
+                (ratio - expected).abs() < 0.03,
+                "β = {beta} s: {ratio:.4} a substep, expected {expected:.4}"
+            );
+        }
     }
 
     /// The path contacts behind the speculative ones: a strip 1 m long, stretched by 10 %, whose
