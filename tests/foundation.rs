@@ -369,6 +369,24 @@ fn halving_the_substeps_that_stretch_fast_keeps_the_impact_strain_at_a_fraction_
     );
 }
 
+/// The guard on `linearise_at = "prediction"`: landing on the table, the prediction of the
+/// overhang falling on past the rim stretches edges by 29–440 %, and one Newton iterate from
+/// there overshoots (two fixed substeps at N = 20 went unstable at frame 22, 469 % strain).
+/// Linearised at x₀ wherever the prediction would raise a strain by over 2 %, they stretch
+/// 4.8 %, as `start` does; fails if that fallback goes.
+#[test]
+fn two_fixed_substeps_linearised_at_the_prediction_stay_stable() {
+    let r = bench::tablecloth(20, |s| {
+        s.solver.substeps = 2;
+        s.solver.max_halvings = 0;
+        s.solver.linearise_at = Linearisation::Prediction;
+    })
+    .unwrap();
+    assert!(r.unstable.is_none(), "{:?}", r.unstable);
+    assert!(r.max_strain < 0.06, "peak strain {}", r.max_strain);
+    assert!(r.max_penetration_m < 1e-3, "{}", r.max_penetration_m);
+}
+
 /// Why resolution independence holds (the long test below bakes it): the 20 and 40 grids split
 /// to 3 cm edges are the 80 grid, vertex for vertex and triangle for triangle (positions to
 /// 1e-9 m; the quads' diagonals run the same way), so the bakes differ only in the vertices'

@@ -103,6 +103,27 @@ fn the_cusick_drapemeter_orders_the_fabrics() {
     );
 }
 
+/// The folds' friction under `linearise_at = "prediction"`: linearised at the prediction, a fold
+/// that sticks at x₀ could look slipping there and lose its spring, and no fabric came to rest
+/// (silk's hem still moved at 0.053 m/s, with 8 times the CG work). Linearised at x₀ it settles
+/// (6e-5 m/s) and drapes 50.4 % against `start`'s 49.7 %; fails if the friction follows the
+/// prediction again.
+#[test]
+fn silk_linearised_at_the_prediction_settles_on_the_drapemeter() {
+    let library = weft_presets::Library::built_in();
+    let settings = weft_core::SolverSettings {
+        linearise_at: weft_core::Linearisation::Prediction,
+        ..Default::default()
+    };
+    let (r, _, _) = weft::textile::cusick(&library.get("silk").unwrap(), &settings, 18, 1).unwrap();
+    assert!(r.final_speed < 0.01, "silk settled: {} m/s", r.final_speed);
+    assert!(
+        (46.0..54.0).contains(&r.drape_coefficient),
+        "silk: {} %",
+        r.drape_coefficient
+    );
+}
+
 /// The long run (`cargo test --workspace -- --ignored`): three-specimen means move by under 3
 /// points between 18 and 30 rings.
 #[test]

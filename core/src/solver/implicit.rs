@@ -21,6 +21,7 @@ use rayon::prelude::*;
 
 use super::{Environment, Linearisation, Solver, StepStats};
 use crate::contact::{self, Contacts, STICK_SPEED};
+use crate::metrics;
 use crate::model::ClothModel;
 use crate::sparse::{self, Block, BlockPattern, Lists, MIN_PAR_LEN};
 use crate::state::ClothState;
@@ -33,6 +34,12 @@ use crate::{elements, forces};
 /// that to a relative tolerance chases rounding: the denim drapemeter took 3.5 times the CG
 /// iterations without it, for the same drape to 0.001 points.
 const VELOCITY_FLOOR: f64 = 1e-6;
+/// `Linearisation::Prediction` linearises at x₀ instead in a substep whose prediction x₀ + h v₀
+/// would raise any stretch strain by more than this: one iterate from a prediction stretched
+/// far (an overhang falling on past the table's rim: 29–440 %) overshoots, and two fixed
+/// substeps of the tablecloth went unstable. At 2 % they are as stable as at x₀, and the
+/// drape keeps most of the prediction's gain (0.5 % keeps little of it).
+const PREDICTION_REACH: f64 = 0.02;
 /// Extra solves a substep may take for contacts its step runs into.
 const CONTACT_PASSES: usize = 2;
 /// A contact the step runs into deeper than this fraction of the shortest edge gets another
@@ -46,6 +53,9 @@ pub struct ImplicitEuler {
     newton_iterations: usize,
     newton_tolerance: f64,
     linearise_at: Linearisation,
+    /// Stretch strains at x₀ and at the prediction (for `PREDICTION_REACH`).
+    strains_start: Vec<f64>,
+    strains_ahead: Vec<f64>,
     pattern: BlockPattern,
     /// Slots of every mesh edge (for edge contacts; the triangles put every edge in the pattern).
     edge_slots: Vec<[u32; 4]>,
@@ -83,6 +93,9 @@ pub struct ImplicitEuler {
     hinge_mu: Vec<f64>,
     /// Every hinge's moment and stiffness from the plates at the last assembly.
     moments: Vec<(f64, f64)>,
+    /// Every hinge's θ − θ₀ at the substep's start, where `Linearisation::Prediction`
+    /// linearises the folds' friction (empty without fold friction).
+    start_angles: Vec<f64>,
     /// Per membrane triangle: its right-hand side on each vertex, and its blocks (3a + b).
     triangle_rhs: Vec<[Vec3; 3]>,
     triangle_block: Vec<[Block; 9]>,
@@ -230,6 +243,8 @@ impl ImplicitEuler {
             newton_iterations: newton_iterations.max(1),
             newton_tolerance,
             linearise_at,
+            strains_start: Vec::new(),
+            strains_ahead: Vec::new(),
             pattern,
             edge_slots,
             values: vec![Block::zeros(); nnz],
@@ -256,6 +271,7 @@ impl ImplicitEuler {
             hinge_sigma: vec![0.0; model.hinges.v.len()],
             hinge_mu: vec![0.0; model.hinges.v.len()],
             moments: Vec::with_capacity(model.hinges.v.len()),
+            start_angles: Vec::new(),
             triangle_rhs: vec![[Vec3::zeros(); 3]; model.membrane.len()],
             triangle_block: vec![[Block::zeros(); 9]; model.membrane.len()],
             drag: vec![Default::default(); n],
@@ -286,7 +302,9 @@ impl ImplicitEuler {
     /// A = M + s K + ½h² K_f, with s = ½h² + hβ (K_f the fold friction's springs, which the
     /// Rayleigh damping leaves out: a sticking fold holds, it does not creep). Every element is
     /// evaluated in parallel into its own slots, then each particle and each block sums what its
-    /// elements left, in a fixed order (deterministic at any thread count).
+    /// elements left, in a fixed order (deterministic at any thread count). With `friction_at`
+    /// (each hinge's θ − θ₀ elsewhere) the folds' friction is linearised there instead of at `x`:
+    /// τ(δ₀) + k(δ₀) (δ − δ₀).
     #[allow(clippy::too_many_arguments)]
     fn assemble(
         &mut self,
@@ -294,6 +312,7 @@ impl ImplicitEuler {
         x: &[Vec3],
         u: &[Vec3],
         anchors: &[f64],
+        friction_at: Option<&[f64]>,
         phi: f64,
         h: f64,
         scale: f64,
@@ -328,7 +347,13 @@ impl ImplicitEuler {
                 let gi = &grads[i];
                 let v = hs.v[i].map(|j| j as usize);
                 let rate: f64 = (0..4).map(|a| gi[a].dot(&u[v[a]])).sum();
-                let (tf, kf) = elements::fold_friction(hs, i, angles[i], anchors[i]);
+                let (tf, kf) = match friction_at {
+                    Some(at) => {
+                        let (tf, kf) = elements::fold_friction(hs, i, at[i], anchors[i]);
+                        (tf + kf * (angles[i] - at[i]), kf)
+                    }
+                    None => elements::fold_friction(hs, i, angles[i], anchors[i]),
+                };
                 *sigma = tau + tf + (phi * k + (phi - beta) * kf) * rate;
                 *mu = scale * k + (scale - h * beta) * kf;
             });
@@ -520,6 +545,28 @@ impl Solver for ImplicitEuler {
             forces::air_drag(&env.air, model, x0, v0, &mut self.drag);
         }
         self.velocity.copy_from_slice(v0);
+        let at_prediction = self.linearise_at == Linearisation::Prediction && {
+            self.predict(model, x0, v0, h);
+            metrics::stretch_strains(model, x0, &mut self.strains_start);
+            metrics::stretch_strains(model, &self.x1, &mut self.strains_ahead);
+            metrics::largest_rise(&self.strains_start, &self.strains_ahead) <= PREDICTION_REACH
+        };
+        let hs = &model.hinges;
+        self.start_angles.clear();
+        if at_prediction && hs.hysteresis.iter().any(|&m| m > 0.0) {
+            // A fold's friction is a slider: linearised at the prediction, a fold sticking at x₀
+            // can look slipping there and lose its spring, and a cloth never settles (the
+            // drapemeter's hem fluttered at 0.05–0.16 m/s). So it keeps x₀'s linearisation.
+            self.start_angles.resize(hs.v.len(), 0.0);
+            self.start_angles
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_PAR_LEN)
+                .for_each(|(i, delta)| {
+                    let p = hs.v[i].map(|j| x0[j as usize]);
+                    *delta = elements::hinge_excess(crate::hinge::angle(&p), hs.rest_angle[i]);
+                });
+        }
         let (mut iterations, mut newton, mut passes) = (0, 0, 0);
         let (mut first_target, mut redo) = (0.0, false);
         let colliders = !env.colliders.is_empty();
@@ -542,10 +589,10 @@ impl Solver for ImplicitEuler {
                     self.predict(model, x0, v0, h);
                 }
             } else {
-                first = newton == 0 && self.linearise_at == Linearisation::Start;
+                first = newton == 0 && !at_prediction;
                 if first {
                     // rhs = h (f + M g) − h (β + h) K v₀.
-                    self.assemble(model, x0, v0, anchors, beta + h, h, scale, &g);
+                    self.assemble(model, x0, v0, anchors, None, beta + h, h, scale, &g);
                 } else {
                     // rhs = h (f(x₁) + M g) − h β K v₁ − M (v₁ − v₀) (at the prediction,
                     // v₁ = v₀ and x₁ = x₀ + h v₀).
@@ -554,8 +601,10 @@ impl Solver for ImplicitEuler {
                         std::mem::take(&mut self.x1),
                         std::mem::take(&mut self.velocity),
                     );
-                    self.assemble(model, &x1, &v1, anchors, beta, h, scale, &g);
-                    (self.x1, self.velocity) = (x1, v1);
+                    let at = std::mem::take(&mut self.start_angles);
+                    let friction_at = (!at.is_empty()).then_some(&at[..]);
+                    self.assemble(model, &x1, &v1, anchors, friction_at, beta, h, scale, &g);
+                    (self.x1, self.velocity, self.start_angles) = (x1, v1, at);
                     self.rhs
                         .par_iter_mut()
                         .zip(&model.lumped_mass)
@@ -922,7 +971,17 @@ mod tests {
             let n = m.particle_count();
             let zero = vec![Vec3::zeros(); n];
             let mut solver = ImplicitEuler::new(m, 1e-3, 100, 1, 1e-3, Linearisation::Start);
-            solver.assemble(m, x, &zero, &case.anchors, 0.0, 1.0, 1.0, &Vec3::zeros());
+            solver.assemble(
+                m,
+                x,
+                &zero,
+                &case.anchors,
+                None,
+                0.0,
+                1.0,
+                1.0,
+                &Vec3::zeros(),
+            );
             let dir: Vec<Vec3> = (0..n)
                 .map(|i| {
                     let t = i as f64;

@@ -365,9 +365,11 @@ pub enum Linearisation {
     #[default]
     Start,
     /// At the inertial prediction x₀ + h v₀, which a long step lands nearer: Newton's first
-    /// iterate from v₁ = v₀, at the same cost. Keep the halving on with it: from a prediction
-    /// deep in a collider or far stretched, one iterate can overshoot (the tablecloth at
-    /// N = 20 and two fixed substeps goes unstable at frame 22).
+    /// iterate from v₁ = v₀, at the same cost. The folds' friction stays linearised at x₀ (a
+    /// slider sticking there can look slipping at the prediction, and the cloth would never
+    /// settle), and a substep whose prediction stretches the cloth far is linearised at x₀.
+    /// Not the default yet: a 1 cm plate at 5 m/s goes through a hanging sheet with it
+    /// (`core/tests/deforming.rs`), and not with `Start`.
     Prediction,
 }
 
