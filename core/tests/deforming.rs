@@ -95,8 +95,11 @@ fn hanging_sheet(n: usize) -> ClothModel {
 /// A 1 cm plate sweeps into a hanging cotton sheet at 5 m/s and on for 10 cm: 2.5 cm a
 /// substep (8 a frame), two and a half times its thickness. (At 4 substeps implicit Euler
 /// stretches the sheet past its limit on impact, as it does against the same plate keyframed
-/// as a rigid box.) No particle is ever inside the plate, and none ends behind it
-/// within its outline: the sheet is carried ahead of it.
+/// as a rigid box.) No particle is ever inside the plate, and none that starts in the plate's
+/// path (within its outline) is ever behind it within its outline: the sheet is carried ahead
+/// of it. One from outside the path may end there, by wrapping around the plate's rim (with
+/// `linearise_at = "prediction"` a particle from the sheet's side comes in around the bottom
+/// corner, 6 cm behind the face, never in contact).
 #[test]
 fn a_thin_plate_at_five_metres_a_second_does_not_pass_through_the_cloth() {
     let model = hanging_sheet(16);
@@ -106,6 +109,17 @@ fn a_thin_plate_at_five_metres_a_second_does_not_pass_through_the_cloth() {
         implicit(8),
     );
     w.add_cloth("sheet", model);
+    let (lo, hi) = plate(0.0);
+    let path: Vec<bool> = w.cloths[0]
+        .state
+        .positions
+        .iter()
+        .map(|p| p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y)
+        .collect();
+    assert!(
+        path.iter().any(|&p| p),
+        "particles start in the plate's path"
+    );
     let mut carried = 0;
     for frame in 1..=12 {
         w.step_frame(0.04).unwrap();
@@ -118,12 +132,12 @@ fn a_thin_plate_at_five_metres_a_second_does_not_pass_through_the_cloth() {
             );
             let within = p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y;
             assert!(
-                !within || p.z >= hi.z - 1e-9 || z(t) < 0.0,
+                !path[i] || !within || p.z >= hi.z - 1e-9 || z(t) < 0.0,
                 "frame {frame}: particle {i} went through the plate (z {} behind its face {})",
                 p.z,
                 hi.z
             );
-            if within && z(t) > 0.0 {
+            if within && z(t) > 0.0 && p.z >= hi.z - 1e-9 {
                 carried += 1;
             }
         }
