@@ -368,8 +368,7 @@ pub enum Linearisation {
     /// iterate from v₁ = v₀, at the same cost. The folds' friction stays linearised at x₀ (a
     /// slider sticking there can look slipping at the prediction, and the cloth would never
     /// settle), and a substep whose prediction stretches the cloth far is linearised at x₀.
-    /// Not the default yet: a 1 cm plate at 5 m/s goes through a hanging sheet with it
-    /// (`core/tests/deforming.rs`), and not with `Start`.
+    /// Not the default yet: it halves about twice as many substeps as `Start`.
     Prediction,
 }
 
