@@ -405,11 +405,14 @@ strip.weft.pin_to = carrier
 before = world_points(strip, evaluated=False)[chosen]
 check(scene.weft.max_halvings == -1, "the panel leaves the halving to weft's default")
 scene.weft.max_halvings = 0
+check(scene.weft.linearise_at == "DEFAULT", "the panel leaves the linearisation to weft's default")
+scene.weft.linearise_at = "PREDICTION"
 result, _ = bake()
 check(result == {"FINISHED"}, "a cloth pinned to a collider bakes")
 toml = open(os.path.join(bpy.path.abspath(scene.weft.cache_dir), "scene.toml")).read()
 check('attach = [{ collider = "Cube"' in toml, "the pins go to weft as held on the collider")
 check("max_halvings = 0" in toml, "the panel's Max Halvings goes to the scene's [solver]")
+check('linearise_at = "prediction"' in toml, "the panel's Linearise At goes to the scene's [solver]")
 scene.frame_set(scene.frame_end)
 after = world_points(strip)[chosen]
 moved = after - before

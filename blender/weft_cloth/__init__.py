@@ -26,6 +26,13 @@ METHODS = (
     ("EXPLICIT", "Explicit", "Symplectic Euler (small steps only)"),
 )
 
+LINEARISATIONS = (
+    ("DEFAULT", "weft's default", "Where weft linearises when the scene names nothing (the start)"),
+    ("START", "Start", "At the substep's start (Baraff & Witkin 1998)"),
+    ("PREDICTION", "Prediction", "At the inertial prediction x0 + h v0, which long substeps "
+                                 "land nearer"),
+)
+
 _presets = {"names": None, "materials": {}}
 
 
@@ -132,6 +139,9 @@ class WeftSceneSettings(bpy.types.PropertyGroup):
                               description="Take a substep that stretches the cloth by more than "
                                           "half a percent again as two halves, at most this many "
                                           "times (-1: the default, 3; 0: fixed substeps)")
+    linearise_at: EnumProperty(name="Linearise At", items=LINEARISATIONS, default="DEFAULT",
+                               description="Where implicit Euler's first Newton iterate "
+                                           "linearises the forces")
     cache_dir: StringProperty(name="Cache Folder", default="//weft_cache", subtype="DIR_PATH",
                               description="Where the scene, its meshes and the caches are written")
     is_baking: BoolProperty(default=False)
@@ -405,6 +415,7 @@ def draw_bake(layout, context):
     box.prop(settings, "method")
     box.prop(settings, "substeps")
     box.prop(settings, "max_halvings")
+    box.prop(settings, "linearise_at")
     box.prop(settings, "cache_dir")
     row = box.row(align=True)
     row.operator("weft.bake", icon="PHYSICS")

@@ -324,6 +324,8 @@ def write_scene(context, directory):
         solver["substeps"] = settings.substeps
     if settings.max_halvings >= 0:
         solver["max_halvings"] = settings.max_halvings
+    if settings.linearise_at != "DEFAULT":
+        solver["linearise_at"] = settings.linearise_at.lower()
     tables = {"output": {"formats": ["pc2"], "up": "z", "scale": 1.0 / s}}
     if solver:
         tables = {"solver": solver, **tables}
