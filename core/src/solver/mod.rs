@@ -368,7 +368,7 @@ pub enum Linearisation {
     /// iterate from v₁ = v₀, at the same cost. The folds' friction stays linearised at x₀ (a
     /// slider sticking there can look slipping at the prediction, and the cloth would never
     /// settle), and a substep whose prediction stretches the cloth far is linearised at x₀.
-    /// Not the default yet: it halves about twice as many substeps as `Start`.
+    /// Not the default yet: it halves two to three and a half times as many substeps as `Start`.
     Prediction,
 }
 
