@@ -96,6 +96,8 @@ pub struct ImplicitEuler {
     /// Every hinge's θ − θ₀ at the substep's start, where `Linearisation::Prediction`
     /// linearises the folds' friction (empty without fold friction).
     start_angles: Vec<f64>,
+    /// Whether any hinge has fold friction (the model's, fixed for the solver's life).
+    fold_friction: bool,
     /// Per membrane triangle: its right-hand side on each vertex, and its blocks (3a + b).
     triangle_rhs: Vec<[Vec3; 3]>,
     triangle_block: Vec<[Block; 9]>,
@@ -272,6 +274,7 @@ impl ImplicitEuler {
             hinge_mu: vec![0.0; model.hinges.v.len()],
             moments: Vec::with_capacity(model.hinges.v.len()),
             start_angles: Vec::new(),
+            fold_friction: model.hinges.hysteresis.iter().any(|&m| m > 0.0),
             triangle_rhs: vec![[Vec3::zeros(); 3]; model.membrane.len()],
             triangle_block: vec![[Block::zeros(); 9]; model.membrane.len()],
             drag: vec![Default::default(); n],
@@ -553,7 +556,7 @@ impl Solver for ImplicitEuler {
         };
         let hs = &model.hinges;
         self.start_angles.clear();
-        if at_prediction && hs.hysteresis.iter().any(|&m| m > 0.0) {
+        if at_prediction && self.fold_friction {
             // A fold's friction is a slider: linearised at the prediction, a fold sticking at x₀
             // can look slipping there and lose its spring, and a cloth never settles (the
             // drapemeter's hem fluttered at 0.05–0.16 m/s). So it keeps x₀'s linearisation.
