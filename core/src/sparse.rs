@@ -117,17 +117,132 @@ pub fn multiply(p: &BlockPattern, values: &[Block], x: &[Vec3], y: &mut [Vec3]) 
     y.par_chunks_mut(ROWS_PER_TASK)
         .enumerate()
         .for_each(|(chunk, ys)| {
-            let first = chunk * ROWS_PER_TASK;
-            for (k, yi) in ys.iter_mut().enumerate() {
-                let i = first + k;
-                let (s, e) = (p.row_start[i] as usize, p.row_start[i + 1] as usize);
-                let mut acc = Vec3::zeros();
-                for slot in s..e {
-                    acc += values[slot] * x[p.cols[slot] as usize];
-                }
-                *yi = acc;
-            }
+            rows_times(p, values, x, chunk * ROWS_PER_TASK, ys);
         });
+}
+
+/// Rows `first..first + out.len()` of A x. Each row sums its blocks in two chains, the even
+/// slots and the odd ones, added at the end: one chain waits on its adds' latency. With AVX2
+/// and FMA (checked at run time) each chain is fused multiply-adds, a block's three columns as
+/// three four-lane updates: 2.0 against 3.2 ns a block on one core of the development machine
+/// (`docs/measurements.md`). Both kernels sum in the same order, so a machine's bits do not
+/// depend on the thread count; FMA rounds once where the portable kernel rounds twice, so the
+/// two differ in the last bits.
+fn rows_times(p: &BlockPattern, values: &[Block], x: &[Vec3], first: usize, out: &mut [Vec3]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has AVX2 and FMA (checked above).
+        unsafe { fma::rows_times(p, values, x, first, out) };
+        return;
+    }
+    rows_times_portable(p, values, x, first, out);
+}
+
+/// `rows_times` without FMA.
+fn rows_times_portable(
+    p: &BlockPattern,
+    values: &[Block],
+    x: &[Vec3],
+    first: usize,
+    out: &mut [Vec3],
+) {
+    in_two_chains(
+        p,
+        values,
+        x,
+        first,
+        out,
+        Vec3::zeros(),
+        |b, x, acc| acc + b * x,
+        |even, odd| even + odd,
+    );
+}
+
+/// The loop both kernels share: each row of `out` as the sum of `block(b, x, chain)` over its
+/// blocks, the even slots in one chain and the odd in another, `total` of the two at the end.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn in_two_chains<C: Copy>(
+    p: &BlockPattern,
+    values: &[Block],
+    x: &[Vec3],
+    first: usize,
+    out: &mut [Vec3],
+    zero: C,
+    block: impl Fn(&Block, &Vec3, C) -> C,
+    total: impl Fn(C, C) -> Vec3,
+) {
+    for (k, yi) in out.iter_mut().enumerate() {
+        let i = first + k;
+        let (s, e) = (p.row_start[i] as usize, p.row_start[i + 1] as usize);
+        let (blocks, cols) = (&values[s..e], &p.cols[s..e]);
+        let (mut even, mut odd) = (zero, zero);
+        let mut j = 0;
+        while j + 1 < blocks.len() {
+            even = block(&blocks[j], &x[cols[j] as usize], even);
+            odd = block(&blocks[j + 1], &x[cols[j + 1] as usize], odd);
+            j += 2;
+        }
+        if j < blocks.len() {
+            even = block(&blocks[j], &x[cols[j] as usize], even);
+        }
+        *yi = total(even, odd);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod fma {
+    use super::{Block, BlockPattern};
+    use crate::Vec3;
+    use std::arch::x86_64::*;
+
+    /// acc + b x for one block: its columns (9 contiguous f64, column-major, 3 apart) as
+    /// four-lane loads, the fourth lane unused (the third column masked, so no load reads past
+    /// the block).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn block_times(b: &Block, x: &Vec3, acc: __m256d) -> __m256d {
+        let b = b.as_slice();
+        // SAFETY: the loads read b[0..4] and b[3..7], inside the block's 9 entries; the masked
+        // one reads b[6..9] only.
+        unsafe {
+            let third = _mm256_set_epi64x(0, -1, -1, -1);
+            let acc = _mm256_fmadd_pd(_mm256_loadu_pd(b.as_ptr()), _mm256_set1_pd(x.x), acc);
+            let acc = _mm256_fmadd_pd(_mm256_loadu_pd(b[3..].as_ptr()), _mm256_set1_pd(x.y), acc);
+            let third = _mm256_maskload_pd(b[6..].as_ptr(), third);
+            _mm256_fmadd_pd(third, _mm256_set1_pd(x.z), acc)
+        }
+    }
+
+    /// `super::rows_times` with fused multiply-adds.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn rows_times(
+        p: &BlockPattern,
+        values: &[Block],
+        x: &[Vec3],
+        first: usize,
+        out: &mut [Vec3],
+    ) {
+        let total = |even, odd| {
+            let mut lanes = [0.0f64; 4];
+            // SAFETY: four f64 into four.
+            unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), _mm256_add_pd(even, odd)) };
+            Vec3::new(lanes[0], lanes[1], lanes[2])
+        };
+        super::in_two_chains(
+            p,
+            values,
+            x,
+            first,
+            out,
+            _mm256_setzero_pd(),
+            |b, x, acc| block_times(b, x, acc),
+            total,
+        );
+    }
 }
 
 /// The number of fixed chunks `n` rows are summed in (one partial sum each).
@@ -151,20 +266,15 @@ pub fn multiply_filtered_dot(
         .enumerate()
         .for_each(|(chunk, (partial, qs))| {
             let first = chunk * ROWS_PER_TASK;
+            rows_times(p, values, c, first, qs);
             let mut sum = 0.0;
             for (k, qi) in qs.iter_mut().enumerate() {
                 let i = first + k;
                 if pinned[i] {
                     *qi = Vec3::zeros();
-                    continue;
+                } else {
+                    sum += qi.dot(&c[i]);
                 }
-                let (s, e) = (p.row_start[i] as usize, p.row_start[i + 1] as usize);
-                let mut acc = Vec3::zeros();
-                for slot in s..e {
-                    acc += values[slot] * c[p.cols[slot] as usize];
-                }
-                *qi = acc;
-                sum += acc.dot(&c[i]);
             }
             *partial = sum;
         });
@@ -262,5 +372,66 @@ mod tests {
         assert_eq!(y[0], Vec3::new(1.0, 1.0, 0.0));
         assert_eq!(y[1], Vec3::new(0.0, 2.0, 0.0));
         assert_eq!(dot(&x, &y), 3.0);
+    }
+
+    /// Both row kernels against the plain sum of blocks, on rows of odd and even length (a
+    /// strip of triangles and its hinges), with every entry of every block in play; and the
+    /// CG's product zeroes pinned rows and leaves them out of its dot.
+    #[test]
+    fn the_row_kernels_are_the_block_product() {
+        let n = 40u32;
+        let mut elements: Vec<Vec<u32>> = (0..n - 2).map(|i| vec![i, i + 1, i + 2]).collect();
+        elements.extend((0..n - 3).map(|i| vec![i, i + 1, i + 2, i + 3]));
+        let p = BlockPattern::from_elements(n as usize, elements.iter().map(|e| &e[..]));
+        let lengths: Vec<u32> = p.row_start.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(lengths.iter().any(|l| l % 2 == 0) && lengths.iter().any(|l| l % 2 == 1));
+        let entry = |k: usize| ((k * 7919) % 1013) as f64 / 101.3 - 5.0;
+        let values: Vec<Block> = (0..p.cols.len())
+            .map(|slot| Block::from_fn(|r, c| entry(9 * slot + 3 * c + r)))
+            .collect();
+        let x: Vec<Vec3> = (0..n as usize)
+            .map(|i| Vec3::new(entry(3 * i + 1), entry(3 * i + 2), entry(3 * i + 5)))
+            .collect();
+        let plain: Vec<Vec3> = (0..n as usize)
+            .map(|i| {
+                (p.row_start[i] as usize..p.row_start[i + 1] as usize)
+                    .map(|slot| values[slot] * x[p.cols[slot] as usize])
+                    .sum()
+            })
+            .collect();
+        let close = |y: &[Vec3]| {
+            y.iter()
+                .zip(&plain)
+                .all(|(a, b)| (a - b).norm() <= 1e-13 * (1.0 + b.norm()))
+        };
+        let mut y = vec![Vec3::zeros(); n as usize];
+        rows_times_portable(&p, &values, &x, 0, &mut y);
+        assert!(close(&y), "portable kernel");
+        // Rows from the middle on, as a chunk of a parallel pass has them.
+        let mut tail = vec![Vec3::zeros(); n as usize - 7];
+        rows_times(&p, &values, &x, 7, &mut tail);
+        assert!(
+            close(&[&plain[..7], &tail[..]].concat()),
+            "dispatched kernel"
+        );
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            let mut f = vec![Vec3::zeros(); n as usize];
+            unsafe { fma::rows_times(&p, &values, &x, 0, &mut f) };
+            assert!(close(&f), "FMA kernel");
+        } else {
+            eprintln!("no AVX2 and FMA here: only the portable kernel was checked");
+        }
+        let mut pinned = vec![false; n as usize];
+        pinned[3] = true;
+        let mut q = vec![Vec3::zeros(); n as usize];
+        let mut partials = vec![0.0; chunks(n as usize)];
+        let cq = multiply_filtered_dot(&p, &values, &x, &mut q, &pinned, &mut partials);
+        assert_eq!(q[3], Vec3::zeros());
+        let expected: f64 = (0..n as usize)
+            .filter(|&i| i != 3)
+            .map(|i| plain[i].dot(&x[i]))
+            .sum();
+        assert!((cq - expected).abs() <= 1e-12 * expected.abs().max(1.0));
     }
 }
