@@ -417,6 +417,7 @@ mod tests {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             let mut f = vec![Vec3::zeros(); n as usize];
+            // SAFETY: the CPU has AVX2 and FMA (checked above).
             unsafe { fma::rows_times(&p, &values, &x, 0, &mut f) };
             assert!(close(&f), "FMA kernel");
         } else {
