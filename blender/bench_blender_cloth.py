@@ -37,14 +37,13 @@ table.modifiers.new("Collision", "COLLISION")
 table.collision.cloth_friction = 0.8
 modifier = cloth.modifiers.new("Cloth", "CLOTH")
 s = modifier.settings
-# Blender's "Cotton" preset (presets/cloth/cotton.py).
+# Blender's "Cotton" preset (scripts/presets/cloth/Cotton.py; the rest at Blender's defaults).
 s.quality = quality
 s.mass = mass
 s.tension_stiffness = s.compression_stiffness = s.shear_stiffness = 15.0
 s.bending_stiffness = 0.5
 s.tension_damping = s.compression_damping = s.shear_damping = 5.0
 s.air_damping = 1.0
-s.bending_damping = 0.5
 modifier.point_cache.frame_start, modifier.point_cache.frame_end = 1, frames + 1
 
 # The grid's quad edges (not its diagonals: Blender's grid has none) and their rest lengths.
