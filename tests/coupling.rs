@@ -82,7 +82,8 @@ fn still_scenes_do_not_run_the_coupling() {
     let loaded = demo::load("drop-on-box", 6).unwrap();
     let mut world = bake::world(&loaded);
     let stats = world.step_frame(0.04).unwrap();
-    assert_eq!(stats.rigid_body_steps, 16);
+    // One rigid-body step per substep (none halved in the first frame's free fall).
+    assert_eq!(stats.rigid_body_steps, loaded.scene.solver.substeps);
 }
 
 /// `paddle`: a thin keyframed paddle sweeps through a hanging sheet at 11.7 m/s (47 mm a

@@ -369,6 +369,48 @@ fn halving_the_substeps_that_stretch_fast_keeps_the_impact_strain_at_a_fraction_
     );
 }
 
+/// A substep whose linear solve stops at `max_iterations` short of its tolerance is halved
+/// (issue 16): a cotton strip of 40 elements 0.7 mm long, 2.9 cm free, needs about 190 CG
+/// iterations a substep at 8 substeps linearised at the prediction, near the default cap of
+/// 200. Truncated solves act like explicit steps and the strip never settles: without the rule
+/// it jittered by ±3° at 2–9 cm/s through 600 frames; with it, it comes to rest (under
+/// 0.1 mm/s) at 40.22° below the horizontal, as with a cap of 2 000. Fails if capped substeps
+/// are kept.
+#[test]
+fn a_substep_whose_solve_is_capped_is_halved_and_the_strip_comes_to_rest() {
+    let m = Material {
+        bending_hysteresis: 0.0,
+        ..Material::cotton()
+    };
+    let (length, segments) = (0.029, 40);
+    let expected = references::strip_elastica(length, segments, m.bending, m.density * 9.81).1;
+    let defaults = SolverSettings {
+        substeps: 8,
+        linearise_at: Linearisation::Prediction,
+        ..Default::default()
+    };
+    for settings in [
+        defaults.clone(),
+        SolverSettings {
+            max_iterations: 2000,
+            ..defaults.clone()
+        },
+    ] {
+        let tip = references::settled_tip(&settings, segments, length, &m).unwrap();
+        assert!(
+            tip.final_speed < 1e-4,
+            "cap {}: {tip:?}",
+            settings.max_iterations
+        );
+        assert!(
+            (tip.drop - expected.abs()).abs() < 0.01 * expected.abs(),
+            "cap {}: drop {} m, the elastica's {expected}",
+            settings.max_iterations,
+            tip.drop
+        );
+    }
+}
+
 /// The guard on `linearise_at = "prediction"`: landing on the table, the prediction of the
 /// overhang falling on past the rim stretches edges by 29–440 %, and one Newton iterate from
 /// there overshoots (two fixed substeps at N = 20 went unstable at frame 22, 469 % strain).

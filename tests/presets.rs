@@ -159,9 +159,7 @@ fn warp_and_weft_bend_with_their_own_rigidities() {
             grain_angle: grain,
             ..base.clone()
         };
-        weft::references::settled_tip(&settings, 40, length, &m)
-            .unwrap()
-            .1
+        settled_drop(&settings, length, &m)
     };
     for (grain, b) in [(0.0, 5e-6), (90.0, 2e-5)] {
         let simulated = drop(grain);
@@ -178,6 +176,17 @@ fn warp_and_weft_bend_with_their_own_rigidities() {
     );
 }
 
+/// The tip drop of a 40-element strip of `m` with `length` free, which must have come to rest
+/// (a strip still moving at a mm/s is not at its static shape).
+fn settled_drop(settings: &weft_core::SolverSettings, length: f64, m: &weft_core::Material) -> f64 {
+    let tip = weft::references::settled_tip(settings, 40, length, m).unwrap();
+    assert!(
+        tip.final_speed < 1e-3,
+        "{length} m of strip still moves: {tip:?}"
+    );
+    tip.drop
+}
+
 /// Scale: the same preset on a strip twice as long (the same mesh, every length doubled, gravity
 /// unchanged) bends as the elastica of the longer strip says, not as a scaled copy of the shorter:
 /// no constant of the model hides a length or a vertex count. Both within 3 %.
@@ -191,9 +200,7 @@ fn a_preset_on_a_mesh_scaled_twice_bends_as_physics_says() {
     let w = m.density * 9.81;
     let mut drops = Vec::new();
     for length in [0.02, 0.04] {
-        let simulated = weft::references::settled_tip(&settings, 40, length, &m)
-            .unwrap()
-            .1;
+        let simulated = settled_drop(&settings, length, &m);
         let expected = weft::references::strip_elastica(length, 40, m.bending, w)
             .1
             .abs();

@@ -187,7 +187,7 @@ fn a_checkpoint_of_another_scene_or_unreadable_is_refused() {
         .status
         .success());
     // Another scene: other solver settings.
-    let other = bake("tablecloth", &out, &["--resume", "--substeps", "8"], None);
+    let other = bake("tablecloth", &out, &["--resume", "--substeps", "5"], None);
     let msg = String::from_utf8_lossy(&other.stderr);
     assert_eq!(other.status.code(), Some(1), "{msg}");
     assert!(

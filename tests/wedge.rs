@@ -161,7 +161,13 @@ fn a_variant_bakes_bit_identically_to_the_same_scene_edited_by_hand() {
     let edited = text
         .replace("preset = \"cotton\"", "preset = \"denim\"")
         .replace("frames = 100", "frames = 8")
-        .replace("substeps = 16", "substeps = 4");
+        .replace(
+            &format!(
+                "substeps = {}\n",
+                weft_core::SolverSettings::default().substeps
+            ),
+            "substeps = 4\n",
+        );
     assert_eq!(
         edited.matches("denim").count(),
         1,

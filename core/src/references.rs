@@ -34,6 +34,10 @@ pub struct Outcome {
     pub relative_error: f64,
     pub wall_s: f64,
     pub frames: usize,
+    /// The fastest particle's speed at the end, m/s: the static references step until it is
+    /// under 1e-4 (the stretch under 1e-6) or 500 frames have passed, so one over that did not
+    /// come to rest, and its `measured` is a moving cloth's.
+    pub final_speed: f64,
 }
 
 /// The reference problems by name, for the command line.
@@ -105,13 +109,14 @@ fn settle(
 
 fn outcome(
     reference: &str,
-    settings: &SolverSettings,
     segments: usize,
     measured: f64,
     expected: f64,
     wall: Instant,
     frames: usize,
+    world: &World,
 ) -> Outcome {
+    let settings = &world.settings;
     Outcome {
         reference: reference.into(),
         solver: settings.method.name().into(),
@@ -123,6 +128,7 @@ fn outcome(
         relative_error: ((measured - expected) / expected).abs(),
         wall_s: wall.elapsed().as_secs_f64(),
         frames,
+        final_speed: world.cloths[0].state.max_speed(),
     }
 }
 
@@ -170,12 +176,12 @@ pub fn catenary(
     let lowest = crate::metrics::lowest_height(&w.cloths[0].state.positions);
     Ok(outcome(
         "catenary",
-        settings,
         segments,
         1.0 - lowest,
         catenary_sag(1.0, length),
         start,
         frames,
+        &w,
     ))
 }
 
@@ -348,12 +354,12 @@ pub fn cantilever(settings: &SolverSettings, segments: usize) -> Result<Outcome,
     let q = material.density * 9.81;
     Ok(outcome(
         "cantilever",
-        settings,
         segments,
         tip_drop(&mesh, &w),
         strip_elastica(CANTILEVER_LENGTH, segments, material.bending, q).1,
         start,
         frames,
+        &w,
     ))
 }
 
@@ -380,13 +386,23 @@ pub fn strip_model(segments: usize, length: f64, material: &Material) -> (TriMes
     (mesh, model)
 }
 
-/// Settles a clamped strip of `material` with `length` free and returns its tip's (reach, drop), m.
+/// Where a settled strip's tip came to, m, and how fast its fastest particle still moved.
+#[derive(Clone, Copy, Debug)]
+pub struct Tip {
+    pub reach: f64,
+    pub drop: f64,
+    /// m/s: under 1e-4 where the strip came to rest within 500 frames (20 s), else what it
+    /// still had then (a solve stopped short of its tolerance keeps a strip jittering).
+    pub final_speed: f64,
+}
+
+/// Settles a clamped strip of `material` with `length` free and returns where its tip came to.
 pub fn settled_tip(
     settings: &SolverSettings,
     segments: usize,
     length: f64,
     material: &Material,
-) -> Result<(f64, f64), Unstable> {
+) -> Result<Tip, Unstable> {
     let (mesh, model) = strip_model(segments, length, material);
     let mut w = world(settings, settling_air());
     w.add_cloth("strip", model);
@@ -394,8 +410,11 @@ pub fn settled_tip(
     let end = &mesh.groups["edge_u1"];
     let x = &w.cloths[0].state.positions;
     let n = end.len() as f64;
-    let reach = end.iter().map(|&i| x[i as usize].x).sum::<f64>() / n;
-    Ok((reach, tip_drop(&mesh, &w)))
+    Ok(Tip {
+        reach: end.iter().map(|&i| x[i as usize].x).sum::<f64>() / n,
+        drop: tip_drop(&mesh, &w),
+        final_speed: w.cloths[0].state.max_speed(),
+    })
 }
 
 /// The cantilever with bending hysteresis `hb` (N·m/m), loaded slowly from straight: gravity
@@ -422,12 +441,12 @@ pub fn hysteresis_cantilever(
     let q = material.density * 9.81;
     Ok(outcome(
         "hysteresis cantilever",
-        settings,
         segments,
         tip_drop(&mesh, &w),
         strip_elastica_with_hysteresis(CANTILEVER_LENGTH, segments, material.bending, hb, q).1,
         start,
         frames,
+        &w,
     ))
 }
 
@@ -484,7 +503,7 @@ pub fn static_stretch(settings: &SolverSettings, segments: usize) -> Result<Outc
     let drop = mean_drop(&mesh, x, &at_or_below(&mesh, 1.0 - height));
     let expected = material.density * 9.81 * height * height / (2.0 * material.stretch);
     Ok(outcome(
-        "stretch", settings, segments, drop, expected, start, frames,
+        "stretch", segments, drop, expected, start, frames, &w,
     ))
 }
 
@@ -525,12 +544,12 @@ pub fn free_fall(settings: &SolverSettings, segments: usize) -> Result<Outcome, 
     let c = &w.cloths[0];
     Ok(outcome(
         "free-fall",
-        settings,
         segments,
         y0 - c.state.centre_of_mass(&c.model).y,
         0.5 * 9.81 * t * t,
         start,
         frames,
+        &w,
     ))
 }
 

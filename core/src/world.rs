@@ -37,12 +37,14 @@ struct Halving {
 }
 
 impl Cloth {
-    /// One substep: the solver, then the self-collision pass where it is on.
-    fn step(&mut self, env: &Environment, h: f64, stats: &mut FrameStats) {
+    /// One substep: the solver, then the self-collision pass where it is on. Returns whether
+    /// a linear solve stopped at its iteration cap.
+    fn step(&mut self, env: &Environment, h: f64, stats: &mut FrameStats) -> bool {
         if let Some(sc) = &mut self.self_collision {
             sc.begin(&self.state);
         }
-        stats.work += self.solver.step(&self.model, &mut self.state, env, h);
+        let work = self.solver.step(&self.model, &mut self.state, env, h);
+        stats.work += work;
         if let Some(sc) = &mut self.self_collision {
             stats.self_collision_pairs += sc.resolve(&self.model, &mut self.state);
         }
@@ -54,11 +56,13 @@ impl Cloth {
                 &mut s.fold_anchors,
             );
         }
+        work.capped_solves > 0
     }
 
     /// One substep, and how much it raised the cloth's fastest-rising stretch strain where
-    /// `measure` asks (else 0). The strains it ends with are those the next one starts from, so
-    /// a run of measured substeps measures once each.
+    /// `measure` asks (else 0; infinite where a linear solve stopped at its cap, so that the
+    /// substep is halved). The strains it ends with are those the next one starts from, so a
+    /// run of measured substeps measures once each.
     fn step_measured(
         &mut self,
         env: &Environment,
@@ -74,11 +78,14 @@ impl Cloth {
         if !self.halving.known {
             metrics::stretch_strains(&self.model, &self.state.positions, &mut self.halving.now);
         }
-        self.step(env, h, stats);
+        let capped = self.step(env, h, stats);
         let halving = &mut self.halving;
         std::mem::swap(&mut halving.now, &mut halving.before);
         metrics::stretch_strains(&self.model, &self.state.positions, &mut halving.now);
         halving.known = true;
+        if capped {
+            return f64::INFINITY;
+        }
         metrics::largest_rise(&halving.before, &halving.now)
     }
 

@@ -10,22 +10,29 @@ fn settings(method: Method, substeps: usize, iterations: usize) -> SolverSetting
     SolverSettings::of(method, substeps, iterations)
 }
 
+/// `o`, which must have come to rest: a static reference measured on a cloth still moving at a
+/// mm/s is not a measurement of its static shape.
+fn at_rest(o: references::Outcome) -> references::Outcome {
+    assert!(o.final_speed < 1e-3, "not at rest: {o:?}");
+    o
+}
+
 /// The implicit solver at its defaults meets every reference.
 #[test]
 fn implicit_meets_the_references() {
     let s = SolverSettings::default();
     let fall = references::free_fall(&s, 8).unwrap();
     assert!(fall.relative_error < 1e-6, "{fall:?}");
-    let sag = references::catenary(&s, 40, 1.2).unwrap();
+    let sag = at_rest(references::catenary(&s, 40, 1.2).unwrap());
     assert!(sag.relative_error < 0.01, "{sag:?}");
-    let sag = references::catenary(&s, 40, 1.5).unwrap();
+    let sag = at_rest(references::catenary(&s, 40, 1.5).unwrap());
     assert!(sag.relative_error < 0.01, "{sag:?}");
-    let stretch = references::static_stretch(&s, 40).unwrap();
+    let stretch = at_rest(references::static_stretch(&s, 40).unwrap());
     assert!(stretch.relative_error < 0.02, "{stretch:?}");
     // The cantilever against the clamp-corrected elastica (`strip_elastica`): 3 % at 20, 40
     // and 80 segments.
     let tips: Vec<_> = [20, 40, 80]
-        .map(|n| references::cantilever(&s, n).unwrap())
+        .map(|n| at_rest(references::cantilever(&s, n).unwrap()))
         .into_iter()
         .collect();
     for t in &tips {
@@ -161,11 +168,11 @@ fn position_based_solvers_meet_the_static_references() {
         (settings(Method::Vbd, 16, 20), 0.03),
         (settings(Method::Xpbd, 2048, 1), 0.03),
     ] {
-        let tip = references::cantilever(&s, 20).unwrap();
+        let tip = at_rest(references::cantilever(&s, 20).unwrap());
         assert!(tip.relative_error < tolerance, "{tip:?}");
-        let stretch = references::static_stretch(&s, 20).unwrap();
+        let stretch = at_rest(references::static_stretch(&s, 20).unwrap());
         assert!(stretch.relative_error < tolerance, "{stretch:?}");
-        let sag = references::catenary(&s, 20, 1.2).unwrap();
+        let sag = at_rest(references::catenary(&s, 20, 1.2).unwrap());
         assert!(sag.relative_error < 0.01, "{sag:?}");
     }
 }
@@ -182,11 +189,11 @@ fn explicit_meets_the_static_references() {
         let needed = (1.0 / 25.0 / stable_step(&model(name, segments).unwrap())).ceil();
         settings(Method::Explicit, (1.1 * needed) as usize, 1)
     };
-    let tip = references::cantilever(&at_limit("cantilever", 10), 10).unwrap();
+    let tip = at_rest(references::cantilever(&at_limit("cantilever", 10), 10).unwrap());
     assert!(tip.relative_error < 0.03, "{tip:?}");
-    let stretch = references::static_stretch(&at_limit("stretch", 20), 20).unwrap();
+    let stretch = at_rest(references::static_stretch(&at_limit("stretch", 20), 20).unwrap());
     assert!(stretch.relative_error < 0.03, "{stretch:?}");
-    let sag = references::catenary(&at_limit("catenary", 20), 20, 1.2).unwrap();
+    let sag = at_rest(references::catenary(&at_limit("catenary", 20), 20, 1.2).unwrap());
     assert!(sag.relative_error < 0.01, "{sag:?}");
 }
 

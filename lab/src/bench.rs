@@ -43,6 +43,9 @@ pub struct BenchResult {
     /// solver took, the halved ones' first tries included.
     pub halvings: usize,
     pub solver_substeps: usize,
+    /// Linear solves stopped at `[solver] max_iterations` with their residual over ten times
+    /// the tolerance (each halves its substep while halvings are left).
+    pub capped_solves: usize,
     /// `None` when stable, else the reason it stopped.
     pub unstable: Option<String>,
 }
@@ -86,7 +89,7 @@ pub fn tablecloth_specimen(
     let dt = 1.0 / loaded.scene.fps;
     let (mut max_penetration, mut max_strain, mut iterations) = (0.0f64, 0.0f64, 0);
     let (mut peak_kinetic, mut newton) = (0.0f64, 0);
-    let (mut halvings, mut solver_substeps) = (0, 0);
+    let (mut halvings, mut solver_substeps, mut capped_solves) = (0, 0, 0);
     let mut unstable = None;
     let (wall0, cpu0) = (Instant::now(), cpu_seconds());
     let mut measure = std::time::Duration::ZERO;
@@ -97,6 +100,7 @@ pub fn tablecloth_specimen(
                 newton += s.work.newton_iterations;
                 halvings += s.halvings;
                 solver_substeps += s.work.substeps;
+                capped_solves += s.work.capped_solves;
                 max_strain = max_strain.max(s.max_strain);
             }
             Err(e) => {
@@ -143,6 +147,7 @@ pub fn tablecloth_specimen(
         newton_iterations: newton,
         halvings,
         solver_substeps,
+        capped_solves,
         unstable,
     };
     Ok((result, positions))

@@ -40,6 +40,13 @@ const VELOCITY_FLOOR: f64 = 1e-6;
 /// substeps of the tablecloth went unstable. At 2 % they are as stable as at x₀, and the
 /// drape keeps most of the prediction's gain (0.5 % keeps little of it).
 const PREDICTION_REACH: f64 = 0.02;
+/// A solve stopped at `max_iterations` with its preconditioned residual still over this many
+/// times its target is a truncated step, and its substep is halved (`StepStats::capped_solves`);
+/// one nearer has all but converged. Measured at the cap of 200: the 0.7 mm elements of the
+/// cantilever strips stopped mostly at 4–80 times (median 12–41) and jittered unless halved; the
+/// tablecloth at two substeps stopped at 1.0–1.7 times (N = 80) and 1.0–17 (N = 160, median
+/// 2.2), where halving them all doubled the bake's CG iterations for no lower strain.
+const TRUNCATED: f64 = 10.0;
 /// Extra solves a substep may take for contacts its step runs into.
 const CONTACT_PASSES: usize = 2;
 /// A contact the step runs into deeper than this fraction of the shortest edge gets another
@@ -448,8 +455,9 @@ impl ImplicitEuler {
 
     /// Filtered, block-Jacobi preconditioned CG on A Δv = rhs, warm-started from `dv`, to the
     /// preconditioned residual `tolerance` × that of rhs, or `floor` if that is larger. Returns
-    /// the iterations and the target it stopped at.
-    fn solve(&mut self, pinned: &[bool], floor: f64) -> (usize, f64) {
+    /// the iterations, the target, and whether it stopped at `max_iterations` with its residual
+    /// still over `TRUNCATED` times the target's.
+    fn solve(&mut self, pinned: &[bool], floor: f64) -> (usize, f64, bool) {
         let p = &self.pattern;
         for (i, m) in self.preconditioner.iter_mut().enumerate() {
             *m = self.values[p.diagonal[i] as usize]
@@ -513,7 +521,9 @@ impl ImplicitEuler {
             sparse::next_direction(&mut self.c, &self.s, beta, pinned);
             iterations += 1;
         }
-        (iterations, target)
+        // delta and target are squared residuals.
+        let truncated = iterations >= self.max_iterations && delta > TRUNCATED * TRUNCATED * target;
+        (iterations, target, truncated)
     }
 }
 
@@ -567,7 +577,7 @@ impl Solver for ImplicitEuler {
                 .with_min_len(MIN_PAR_LEN)
                 .for_each(|(i, delta)| *delta = elements::hinge_delta(hs, i, x0));
         }
-        let (mut iterations, mut newton, mut passes) = (0, 0, 0);
+        let (mut iterations, mut newton, mut passes, mut capped) = (0, 0, 0, 0);
         let (mut first_target, mut redo) = (0.0, false);
         let colliders = !env.colliders.is_empty();
         // Newton on M(v₁ − v₀) = h f(x₁) + h M g − h D v₁: the first iterate linearises f at x₀
@@ -703,8 +713,9 @@ impl Solver for ImplicitEuler {
             } else {
                 VELOCITY_FLOOR * VELOCITY_FLOOR * model.total_mass()
             };
-            let (its, target) = self.solve(&model.pinned, floor);
+            let (its, target, short) = self.solve(&model.pinned, floor);
             iterations += its;
+            capped += usize::from(short);
             if newton == 0 && !redo {
                 first_target = target;
             }
@@ -752,7 +763,7 @@ impl Solver for ImplicitEuler {
                 *v = self.velocity[i];
             }
         }
-        super::finish_substep(
+        let stats = super::finish_substep(
             model,
             env,
             &self.previous,
@@ -760,7 +771,11 @@ impl Solver for ImplicitEuler {
             &self.contacts,
             newton,
             iterations,
-        )
+        );
+        StepStats {
+            capped_solves: capped,
+            ..stats
+        }
     }
 }
 

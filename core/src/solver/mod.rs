@@ -189,6 +189,10 @@ pub struct StepStats {
     pub newton_iterations: usize,
     pub linear_iterations: usize,
     pub contacts: usize,
+    /// Linear solves that stopped at `SolverSettings::max_iterations` with their residual still
+    /// over ten times their tolerance: a substep with one is taken again as two halves where
+    /// halvings are left.
+    pub capped_solves: usize,
 }
 
 impl std::ops::AddAssign for StepStats {
@@ -197,6 +201,7 @@ impl std::ops::AddAssign for StepStats {
         self.newton_iterations += o.newton_iterations;
         self.linear_iterations += o.linear_iterations;
         self.contacts += o.contacts;
+        self.capped_solves += o.capped_solves;
     }
 }
 
@@ -250,6 +255,7 @@ pub(crate) fn finish_substep(
         newton_iterations,
         linear_iterations,
         contacts: contacts.len() + contacts.edges.len() + impacts + edge_impacts,
+        capped_solves: 0,
     }
 }
 
@@ -370,7 +376,9 @@ pub enum Linearisation {
     /// iterate from v₁ = v₀, at the same cost. The folds' friction stays linearised at x₀ (a
     /// slider sticking there can look slipping at the prediction, and the cloth would never
     /// settle), and a substep whose prediction stretches the cloth far is linearised at x₀.
-    /// Not the default yet: it halves two to three and a half times as many substeps as `Start`.
+    /// Not the default: at 8 substeps it drapes the tablecloth at N = 40 and 80 as near the
+    /// reference as `Start` at 16, at 0.6–0.75× the work, but at N = 20 (12 cm elements) 5.7
+    /// points stiffer than the converged drape (`docs/measurements.md`, 2026-12-24).
     Prediction,
 }
 
@@ -414,7 +422,10 @@ pub struct SolverSettings {
     pub max_halvings: usize,
     /// Relative residual at which the linear solve stops.
     pub tolerance: f64,
-    /// Most linear iterations per Newton iteration.
+    /// Most linear iterations per Newton iteration. A substep whose solve stops here with its
+    /// residual still over ten times `tolerance` is halved like one that stretches too fast
+    /// (while halvings are left): the shorter step's system is better conditioned, and a
+    /// truncated solve is no longer the implicit step.
     pub max_iterations: usize,
     /// Most Newton iterations per substep (implicit Euler).
     pub newton_iterations: usize,
