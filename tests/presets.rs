@@ -177,13 +177,10 @@ fn warp_and_weft_bend_with_their_own_rigidities() {
 }
 
 /// The tip drop of a 40-element strip of `m` with `length` free, which must have come to rest
-/// (a strip still moving at a mm/s is not at its static shape).
+/// (a moving strip is not at its static shape).
 fn settled_drop(settings: &weft_core::SolverSettings, length: f64, m: &weft_core::Material) -> f64 {
     let tip = weft::references::settled_tip(settings, 40, length, m).unwrap();
-    assert!(
-        tip.final_speed < 1e-3,
-        "{length} m of strip still moves: {tip:?}"
-    );
+    assert!(tip.at_rest(), "{length} m of strip still moves: {tip:?}");
     tip.drop
 }
 

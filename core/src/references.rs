@@ -40,6 +40,18 @@ pub struct Outcome {
     pub final_speed: f64,
 }
 
+/// The fastest particle's speed, m/s, under which a static reference counts as at rest: 40 µm a
+/// frame, far below what moves its shape (truncated solves kept strips jittering at 1.6–9 cm/s).
+pub const AT_REST: f64 = 1e-3;
+
+impl Outcome {
+    /// Whether the cloth had come to rest (`AT_REST`): a static reference's `measured` is only
+    /// its static shape then (free fall ends falling).
+    pub fn at_rest(&self) -> bool {
+        self.final_speed < AT_REST
+    }
+}
+
 /// The reference problems by name, for the command line.
 pub const NAMES: &[&str] = &[
     "catenary",
@@ -394,6 +406,13 @@ pub struct Tip {
     /// m/s: under 1e-4 where the strip came to rest within 500 frames (20 s), else what it
     /// still had then (a solve stopped short of its tolerance keeps a strip jittering).
     pub final_speed: f64,
+}
+
+impl Tip {
+    /// Whether the strip had come to rest (`AT_REST`).
+    pub fn at_rest(&self) -> bool {
+        self.final_speed < AT_REST
+    }
 }
 
 /// Settles a clamped strip of `material` with `length` free and returns where its tip came to.

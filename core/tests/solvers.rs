@@ -10,10 +10,10 @@ fn settings(method: Method, substeps: usize, iterations: usize) -> SolverSetting
     SolverSettings::of(method, substeps, iterations)
 }
 
-/// `o`, which must have come to rest: a static reference measured on a cloth still moving at a
-/// mm/s is not a measurement of its static shape.
+/// `o`, which must have come to rest: a static reference measured on a moving cloth is not a
+/// measurement of its static shape.
 fn at_rest(o: references::Outcome) -> references::Outcome {
-    assert!(o.final_speed < 1e-3, "not at rest: {o:?}");
+    assert!(o.at_rest(), "not at rest: {o:?}");
     o
 }
 

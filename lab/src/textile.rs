@@ -13,10 +13,6 @@ use weft_presets::Preset;
 use weft_core::mesh::waviness;
 use weft_core::references::{elastica_tip_position, elastica_tip_position_with, settled_tip};
 
-/// Fastest particle speed, m/s, at which a settled strip counts as at rest: 40 µm a frame,
-/// far below what moves the tip's angle.
-const SETTLED_SPEED: f64 = 1e-3;
-
 /// The test's angle, degrees.
 pub const PEIRCE_ANGLE: f64 = 41.5;
 
@@ -107,7 +103,7 @@ pub fn cantilever(
     let strip = find_length(
         |l| {
             let tip = settled_tip(settings, segments, l, &material)?;
-            if tip.final_speed > SETTLED_SPEED {
+            if !tip.at_rest() {
                 anyhow::bail!(
                     "the {l:.4} m strip of `{}` did not come to rest in 20 s (its fastest \
                      particle still moves at {:.2e} m/s): raise the substeps or max_iterations",
