@@ -14,6 +14,12 @@ const HB: f64 = 0.005;
 fn held(s: &SolverSettings, segments: usize) -> references::Outcome {
     let r = references::hysteresis_cantilever(s, segments, HB).unwrap();
     eprintln!("{r:?}");
+    // Held by friction, the strip is at rest: one still moving has not shown what it holds
+    // (quasi-Newton does not settle yet: `core/tests/quasi_newton.rs`).
+    assert!(
+        r.at_rest() || s.method == Method::QuasiNewton,
+        "not at rest: {r:?}"
+    );
     r
 }
 
