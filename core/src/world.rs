@@ -38,7 +38,8 @@ struct Halving {
 
 impl Cloth {
     /// One substep: the solver, then the self-collision pass where it is on. Returns whether
-    /// a linear solve stopped at its iteration cap.
+    /// a linear solve stopped at its iteration cap far short of its tolerance
+    /// (`StepStats::capped_solves`).
     fn step(&mut self, env: &Environment, h: f64, stats: &mut FrameStats) -> bool {
         if let Some(sc) = &mut self.self_collision {
             sc.begin(&self.state);
@@ -60,8 +61,8 @@ impl Cloth {
     }
 
     /// One substep, and how much it raised the cloth's fastest-rising stretch strain where
-    /// `measure` asks (else 0; infinite where a linear solve stopped at its cap, so that the
-    /// substep is halved). The strains it ends with are those the next one starts from, so a
+    /// `measure` asks (else 0; infinite where a linear solve stopped at its cap far short of
+    /// its tolerance, so that the substep is halved). The strains it ends with are those the next one starts from, so a
     /// run of measured substeps measures once each.
     fn step_measured(
         &mut self,
