@@ -39,7 +39,7 @@ struct Halving {
 impl Cloth {
     /// One substep: the solver, then the self-collision pass where it is on. Returns whether
     /// a linear solve stopped at its iteration cap far short of its tolerance
-    /// (`StepStats::capped_solves`).
+    /// (`StepStats::truncated_solves`).
     fn step(&mut self, env: &Environment, h: f64, stats: &mut FrameStats) -> bool {
         if let Some(sc) = &mut self.self_collision {
             sc.begin(&self.state);
@@ -57,7 +57,7 @@ impl Cloth {
                 &mut s.fold_anchors,
             );
         }
-        work.capped_solves > 0
+        work.truncated_solves > 0
     }
 
     /// One substep, and how much it raised the cloth's fastest-rising stretch strain where
@@ -79,12 +79,12 @@ impl Cloth {
         if !self.halving.known {
             metrics::stretch_strains(&self.model, &self.state.positions, &mut self.halving.now);
         }
-        let capped = self.step(env, h, stats);
+        let truncated = self.step(env, h, stats);
         let halving = &mut self.halving;
         std::mem::swap(&mut halving.now, &mut halving.before);
         metrics::stretch_strains(&self.model, &self.state.positions, &mut halving.now);
         halving.known = true;
-        if capped {
+        if truncated {
             return f64::INFINITY;
         }
         metrics::largest_rise(&halving.before, &halving.now)

@@ -45,7 +45,7 @@ pub struct BenchResult {
     pub solver_substeps: usize,
     /// Linear solves stopped at `[solver] max_iterations` with their residual over ten times
     /// the tolerance (each halves its substep while halvings are left).
-    pub capped_solves: usize,
+    pub truncated_solves: usize,
     /// `None` when stable, else the reason it stopped.
     pub unstable: Option<String>,
 }
@@ -89,7 +89,7 @@ pub fn tablecloth_specimen(
     let dt = 1.0 / loaded.scene.fps;
     let (mut max_penetration, mut max_strain, mut iterations) = (0.0f64, 0.0f64, 0);
     let (mut peak_kinetic, mut newton) = (0.0f64, 0);
-    let (mut halvings, mut solver_substeps, mut capped_solves) = (0, 0, 0);
+    let (mut halvings, mut solver_substeps, mut truncated_solves) = (0, 0, 0);
     let mut unstable = None;
     let (wall0, cpu0) = (Instant::now(), cpu_seconds());
     let mut measure = std::time::Duration::ZERO;
@@ -100,7 +100,7 @@ pub fn tablecloth_specimen(
                 newton += s.work.newton_iterations;
                 halvings += s.halvings;
                 solver_substeps += s.work.substeps;
-                capped_solves += s.work.capped_solves;
+                truncated_solves += s.work.truncated_solves;
                 max_strain = max_strain.max(s.max_strain);
             }
             Err(e) => {
@@ -147,7 +147,7 @@ pub fn tablecloth_specimen(
         newton_iterations: newton,
         halvings,
         solver_substeps,
-        capped_solves,
+        truncated_solves,
         unstable,
     };
     Ok((result, positions))

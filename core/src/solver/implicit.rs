@@ -41,7 +41,7 @@ const VELOCITY_FLOOR: f64 = 1e-6;
 /// drape keeps most of the prediction's gain (0.5 % keeps little of it).
 const PREDICTION_REACH: f64 = 0.02;
 /// A solve stopped at `max_iterations` with its preconditioned residual still over this many
-/// times its target is a truncated step, and its substep is halved (`StepStats::capped_solves`);
+/// times its target is a truncated step, and its substep is halved (`StepStats::truncated_solves`);
 /// one nearer has all but converged. Measured at the cap of 200: the 0.7 mm elements of the
 /// cantilever strips stopped mostly at 4–80 times (median 12–41) and jittered unless halved; the
 /// tablecloth at two substeps stopped at 1.0–1.7 times (N = 80) and 1.0–17 (N = 160, median
@@ -577,7 +577,7 @@ impl Solver for ImplicitEuler {
                 .with_min_len(MIN_PAR_LEN)
                 .for_each(|(i, delta)| *delta = elements::hinge_delta(hs, i, x0));
         }
-        let (mut iterations, mut newton, mut passes, mut capped) = (0, 0, 0, 0);
+        let (mut iterations, mut newton, mut passes, mut truncated) = (0, 0, 0, 0);
         let (mut first_target, mut redo) = (0.0, false);
         let colliders = !env.colliders.is_empty();
         // Newton on M(v₁ − v₀) = h f(x₁) + h M g − h D v₁: the first iterate linearises f at x₀
@@ -713,9 +713,9 @@ impl Solver for ImplicitEuler {
             } else {
                 VELOCITY_FLOOR * VELOCITY_FLOOR * model.total_mass()
             };
-            let (its, target, short) = self.solve(&model.pinned, floor);
+            let (its, target, cut_short) = self.solve(&model.pinned, floor);
             iterations += its;
-            capped += usize::from(short);
+            truncated += usize::from(cut_short);
             if newton == 0 && !redo {
                 first_target = target;
             }
@@ -773,7 +773,7 @@ impl Solver for ImplicitEuler {
             iterations,
         );
         StepStats {
-            capped_solves: capped,
+            truncated_solves: truncated,
             ..stats
         }
     }

@@ -192,7 +192,7 @@ pub struct StepStats {
     /// Linear solves that stopped at `SolverSettings::max_iterations` with their residual still
     /// over ten times their tolerance: a substep with one is taken again as two halves where
     /// halvings are left.
-    pub capped_solves: usize,
+    pub truncated_solves: usize,
 }
 
 impl std::ops::AddAssign for StepStats {
@@ -201,7 +201,7 @@ impl std::ops::AddAssign for StepStats {
         self.newton_iterations += o.newton_iterations;
         self.linear_iterations += o.linear_iterations;
         self.contacts += o.contacts;
-        self.capped_solves += o.capped_solves;
+        self.truncated_solves += o.truncated_solves;
     }
 }
 
@@ -255,7 +255,7 @@ pub(crate) fn finish_substep(
         newton_iterations,
         linear_iterations,
         contacts: contacts.len() + contacts.edges.len() + impacts + edge_impacts,
-        capped_solves: 0,
+        truncated_solves: 0,
     }
 }
 

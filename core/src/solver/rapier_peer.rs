@@ -155,7 +155,7 @@ impl Solver for RapierCloth {
             newton_iterations: iterations,
             linear_iterations: 0,
             contacts: 0,
-            capped_solves: 0,
+            truncated_solves: 0,
         }
     }
 }
