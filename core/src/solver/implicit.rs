@@ -6,8 +6,12 @@
 //! velocity). It does not keep backward Euler's damping of stiff modes: as h ω → ∞ a mode's
 //! position goes to zero, but its velocity is multiplied by −(h − 2β)/(h + 2β) a substep, β the
 //! Rayleigh damping (alternating in sign where h > 2β; 0.23 in size at 16 substeps a frame, 0.67
-//! at 2, with β = 2 ms; Newmark with γ = 2β_N has no high-frequency dissipation of its own). One
-//! linearisation at x₀ gives Baraff–Witkin's system with ½ h² in place of h²:
+//! at 2, with β = 2 ms; Newmark with γ = 2β_N has no high-frequency dissipation of its own). At two
+//! substeps the tablecloth keeps an alternating velocity to frame 100 (0.07–0.28 m/s, its
+//! positions within 2 mm) that ten times the Rayleigh damping does not remove; keeping the last
+//! substep's acceleration (Newmark β_N = 0.6, ρ∞ = 0.41) stops it but raises the drape by 2–4
+//! points (`docs/measurements.md`, 2026-12-24, night). One linearisation at x₀ gives
+//! Baraff–Witkin's system with ½ h² in place of h²:
 //!
 //!   (M + h D + ½ h² K) Δv = h (f(x₀) + M g − D v₀ − h K v₀),   D = β K (Rayleigh damping),
 //!
