@@ -403,13 +403,30 @@ pub fn fonts_available() -> bool {
     })
 }
 
-const COLOURS: [RGBColor; 5] = [
+/// One colour per solver charted (six methods, with room to spare): a palette shorter than the
+/// solvers drew two of them alike.
+const COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(127, 127, 127),
+    RGBColor(255, 127, 14),
+    RGBColor(140, 86, 75),
+    RGBColor(23, 190, 207),
 ];
+
+/// A log axis's label: three significant digits at most, without trailing zeros after the
+/// point (a log axis otherwise prints "90.0100.0" at a decade), and an integer's own zeros kept.
+fn axis_label(v: f64) -> String {
+    let decimals = (2.0 - v.abs().log10().floor()).clamp(0.0, 12.0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
 
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
@@ -457,12 +474,7 @@ where
         )
         .map_err(e)?;
     let mut mesh = chart.configure_mesh();
-    // Few labels, without trailing zeros: a log axis otherwise prints "90.0100.0" at a decade.
-    let compact = |v: &f64| {
-        let decimals = (2.0 - v.abs().log10().floor()).clamp(0.0, 12.0) as usize;
-        let s = format!("{v:.decimals$}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    };
+    let compact = |v: &f64| axis_label(*v);
     if fonts {
         mesh.x_desc("wall time, s")
             .y_desc("error")
@@ -524,4 +536,38 @@ where
             .map_err(e)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Fails if a decade's label loses its zeros (100 was printed "1", 1000 "1") or a fraction
+    /// keeps trailing ones.
+    #[test]
+    fn axis_labels_keep_an_integers_zeros_and_drop_a_fractions() {
+        let cases = [
+            (100.0, "100"),
+            (1000.0, "1000"),
+            (10.0, "10"),
+            (1.0, "1"),
+            (2.5, "2.5"),
+            (0.1, "0.1"),
+            (0.05, "0.05"),
+            (0.0125, "0.0125"),
+            (90.0, "90"),
+        ];
+        for (v, label) in cases {
+            assert_eq!(axis_label(v), label, "{v}");
+        }
+    }
+
+    /// Every method weft charts gets a colour of its own.
+    #[test]
+    fn every_solver_has_its_own_colour() {
+        assert!(weft_core::Method::ALL.len() <= COLOURS.len());
+        for (i, a) in COLOURS.iter().enumerate() {
+            assert!(COLOURS[..i].iter().all(|b| b != a), "colour {i} repeats");
+        }
+    }
 }
