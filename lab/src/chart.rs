@@ -418,7 +418,7 @@ const COLOURS: [RGBColor; 8] = [
 
 /// A log axis's label: three significant digits at most, without trailing zeros after the
 /// point (a log axis otherwise prints "90.0100.0" at a decade), and an integer's own zeros kept.
-fn axis_label(v: f64) -> String {
+fn axis_label(v: &f64) -> String {
     let decimals = (2.0 - v.abs().log10().floor()).clamp(0.0, 12.0) as usize;
     let s = format!("{v:.decimals$}");
     if s.contains('.') {
@@ -474,14 +474,13 @@ where
         )
         .map_err(e)?;
     let mut mesh = chart.configure_mesh();
-    let compact = |v: &f64| axis_label(*v);
     if fonts {
         mesh.x_desc("wall time, s")
             .y_desc("error")
             .x_labels(8)
             .y_labels(8)
-            .x_label_formatter(&compact)
-            .y_label_formatter(&compact);
+            .x_label_formatter(&axis_label)
+            .y_label_formatter(&axis_label);
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }
@@ -543,7 +542,7 @@ mod tests {
     use super::*;
 
     /// Fails if a decade's label loses its zeros (100 was printed "1", 1000 "1") or a fraction
-    /// keeps trailing ones.
+    /// keeps its trailing zeros.
     #[test]
     fn axis_labels_keep_an_integers_zeros_and_drop_a_fractions() {
         let cases = [
@@ -558,7 +557,7 @@ mod tests {
             (90.0, "90"),
         ];
         for (v, label) in cases {
-            assert_eq!(axis_label(v), label, "{v}");
+            assert_eq!(axis_label(&v), label, "{v}");
         }
     }
 
