@@ -95,9 +95,9 @@ pub enum AirModel {
 /// which `Air` takes, at `speed`, as the least coefficient of the normal drag. A swing faster
 /// than `speed` meets more drag in real air than η_s (the floor understates it), a slower one
 /// less (where the cloth counts as still); a steady fall slower than η_s / (½ ρ C_d) (0.7 m/s
-/// at the defaults) meets η_s too, which in real air it would not. The defaults are a draped cloth's swing, the
-/// tablecloth's hanging corner (about 0.5 m wide, period 1.2–1.4 s), at 5 cm/s: η_s = 0.50
-/// N·s/m³. `speed = 0` turns it off.
+/// at the defaults) meets η_s too, which in real air it would not. The defaults are a draped
+/// cloth's swing, the tablecloth's hanging corner (about 0.5 m wide, period 1.2–1.4 s), at
+/// 5 cm/s: η_s = 0.50 N·s/m³. `speed = 0` turns it off.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Swing {
