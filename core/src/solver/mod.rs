@@ -528,7 +528,7 @@ pub struct SolverSettings {
     /// Sweeps per substep (xpbd, vbd).
     pub iterations: usize,
     /// Newton stops once its update moves no particle by more than this fraction of the
-    /// shortest edge.
+    /// shortest edge (quasi-Newton also once it changes no velocity by more than 0.1 mm/s).
     pub newton_tolerance: f64,
     /// Where implicit Euler's first Newton iterate linearises the forces.
     pub linearise_at: Linearisation,

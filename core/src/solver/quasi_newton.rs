@@ -74,6 +74,13 @@ const TRUST: f64 = 0.5;
 /// The velocity's weight on the step's displacement: v₁ = κ (x₁ − x₀)/h − (κ − 1) v₀ (2:
 /// Newmark, 1: backward Euler).
 const KAPPA: f64 = 2.0;
+/// The iteration stops once its update changes no particle's velocity by more than this, m/s
+/// (or moves none by more than `newton_tolerance` of the shortest edge, which binds only at
+/// steps over a second). A tenth of `references::AT_REST`: with an edge's fraction alone the
+/// catenary (20 segments, 4 × 20) still moved at 1.6 cm/s after 500 frames and the held fold at
+/// 1.5 cm/s; at 1e-3 m/s the cantilever did not settle (7 mm/s); at 1e-4 all three come to rest
+/// under 0.1 mm/s, and 1e-5 changes nothing more (2026-12-24).
+const VELOCITY_TOLERANCE: f64 = 1e-4;
 /// The share of the yarns' stiffness that H₀ gives motion along the normal.
 const TRANSVERSE: f64 = 1e-2;
 /// No collider, in `contact_collider`.
@@ -967,7 +974,9 @@ impl Solver for QuasiNewton {
             *held = *hold != Hold::Free;
         }
         self.factor(model, h);
-        let limit = self.tolerance * model.shortest_edge;
+        // An update d changes the velocity by κ d / h: a fraction of an edge alone leaves
+        // centimetres a second at 4 substeps, and the catenary never came to rest.
+        let limit = (self.tolerance * model.shortest_edge).min(VELOCITY_TOLERANCE * h / KAPPA);
         let mut iterations = 0;
         while iterations < self.max_iterations {
             self.alternate = iterations % 2 == 0;
@@ -979,7 +988,11 @@ impl Solver for QuasiNewton {
                 .map(|d| d.norm_squared())
                 .fold(0.0, f64::max)
                 .sqrt();
-            if largest <= limit || slope >= 0.0 {
+            // The first iteration is always taken: at short steps H₀ ≈ (2/h²) M and the first
+            // direction, ≈ ½h² M⁻¹ f, is the whole effect of the forces on the substep, far under
+            // any fraction of an edge (0.5 µm at 0.3 ms); stopping before it drops the elastic
+            // forces, and the sheet fell freely until it tore (the stability map, 2026-12-24).
+            if (iterations > 0 && largest <= limit) || slope >= 0.0 {
                 break;
             }
             iterations += 1;
