@@ -726,6 +726,16 @@ impl Scene {
         if self.cloths.is_empty() {
             return Err("the scene has no [[cloth]]".into());
         }
+        if let Some(i) = self
+            .wind_keys
+            .iter()
+            .position(|k| !(k.time.is_finite() && k.velocity.iter().all(|v| v.is_finite())))
+        {
+            return Err(format!(
+                "[[wind]] key {} must have a finite time (s) and velocity (m/s)",
+                i + 1
+            ));
+        }
         if self.wind_keys.windows(2).any(|w| w[1].time <= w[0].time) {
             return Err("[[wind]] keys must be in increasing time".into());
         }
@@ -1024,6 +1034,26 @@ mod tests {
     }
 
     #[test]
+    fn wind_keys_must_be_finite_and_in_increasing_time() {
+        let key = |t: &str, v: &str| format!("[[wind]]\ntime = {t}\nvelocity = {v}\n");
+        assert!(parse(&(key("0", "[1, 0, 0]") + &key("1", "[2, 0, 0]"))).is_ok());
+        for (keys, says) in [
+            (
+                key("0", "[1, 0, 0]") + &key("nan", "[2, 0, 0]"),
+                "key 2 must have a finite",
+            ),
+            (key("0", "[inf, 0, 0]"), "key 1 must have a finite"),
+            (
+                key("1", "[1, 0, 0]") + &key("0", "[2, 0, 0]"),
+                "increasing time",
+            ),
+        ] {
+            let e = parse(&keys).unwrap_err().to_string();
+            assert!(e.contains("scene.toml") && e.contains(says), "{keys}: {e}");
+        }
+    }
+
+    #[test]
     fn every_air_setting_is_checked_when_the_scene_is_read() {
         let scene = parse("[air.swing]\nspeed = 0.1\n").unwrap();
         assert_eq!(scene.air.swing.speed, 0.1);
@@ -1039,6 +1069,13 @@ mod tests {
                 ("swing = { speed = nan }", "swing.speed"),
                 ("gust = { speed = 1, length = 0 }", "gust.length"),
                 ("gust = { period = 0 }", "gust.period"),
+                // TOML reads `inf`: every key must be finite.
+                ("density = inf", "density"),
+                ("viscosity = inf", "viscosity"),
+                ("wind = [0, nan, 0]", "wind"),
+                ("gust = { speed = inf }", "gust.speed"),
+                ("gust = { length = inf }", "gust.length"),
+                ("swing = { width = inf }", "swing.width"),
             ],
         );
     }

@@ -228,35 +228,43 @@ impl Air {
         self.swing.drag(self.density)
     }
 
-    /// The first key out of range and what it must be, if any.
+    /// The first key out of range and what it must be, if any. Every value must be finite:
+    /// TOML reads `inf` and `nan`, and an infinite density or gust reaches the solver as NaN.
     pub fn invalid(&self) -> Option<(&'static str, &'static str)> {
         let (s, g) = (&self.swing, &self.gust);
+        let at_least_0 = |v: f64| v >= 0.0 && v.is_finite();
+        let over_0 = |v: f64| v > 0.0 && v.is_finite();
         [
-            ("density", self.density >= 0.0, "must be ≥ 0 kg/m³"),
+            ("density", at_least_0(self.density), "must be ≥ 0 kg/m³"),
             (
                 "drag_coefficient",
-                self.drag_coefficient >= 0.0,
+                at_least_0(self.drag_coefficient),
                 "must be ≥ 0",
             ),
-            ("viscosity", self.viscosity >= 0.0, "must be ≥ 0 N·s/m³"),
             (
-                "swing.width",
-                s.width > 0.0 && s.width.is_finite(),
-                "must be > 0 m",
+                "viscosity",
+                at_least_0(self.viscosity),
+                "must be ≥ 0 N·s/m³",
             ),
             (
-                "swing.period",
-                s.period > 0.0 && s.period.is_finite(),
-                "must be > 0 s",
+                "wind",
+                self.wind.iter().all(|w| w.is_finite()),
+                "must be a finite velocity, m/s",
             ),
+            ("swing.width", over_0(s.width), "must be > 0 m"),
+            ("swing.period", over_0(s.period), "must be > 0 s"),
             (
                 "swing.speed",
-                s.speed >= 0.0 && s.speed.is_finite(),
+                at_least_0(s.speed),
                 "must be ≥ 0 m/s (0: off)",
             ),
-            ("gust.speed", g.speed >= 0.0, "must be ≥ 0 m/s (0: off)"),
-            ("gust.length", g.length > 0.0, "must be > 0 m"),
-            ("gust.period", g.period > 0.0, "must be > 0 s"),
+            (
+                "gust.speed",
+                at_least_0(g.speed),
+                "must be ≥ 0 m/s (0: off)",
+            ),
+            ("gust.length", over_0(g.length), "must be > 0 m"),
+            ("gust.period", over_0(g.period), "must be > 0 s"),
         ]
         .into_iter()
         .find(|&(_, ok, _)| !ok)
