@@ -428,6 +428,53 @@ fn axis_label(v: &f64) -> String {
     }
 }
 
+/// Where a legend box of `size` (fractions of the plot's width and height) covers the fewest
+/// of the drawn points and lines, each series given in the plot's fractions (x right, y up):
+/// every place counts the points inside it and the lines sampled between them, and the first of
+/// the fewest wins. plotters' own place, the middle of the right side, is where the slowest runs
+/// of an error-against-time chart lie.
+fn legend_place(series: &[Vec<(f64, f64)>], size: (f64, f64)) -> SeriesLabelPosition {
+    use SeriesLabelPosition::*;
+    let (w, h) = (size.0.min(1.0), size.1.min(1.0));
+    let (left, right, centre) = (0.0, 1.0 - w, 0.5 - 0.5 * w);
+    let (top, bottom, middle) = (1.0 - h, 0.0, 0.5 - 0.5 * h);
+    let places = [
+        (UpperRight, right, top),
+        (LowerLeft, left, bottom),
+        (UpperLeft, left, top),
+        (LowerRight, right, bottom),
+        (UpperMiddle, centre, top),
+        (LowerMiddle, centre, bottom),
+        (MiddleRight, right, middle),
+        (MiddleLeft, left, middle),
+    ];
+    // Each point, and 8 samples along every line between neighbours.
+    const SAMPLES: usize = 8;
+    let mut samples = Vec::new();
+    for line in series {
+        for pair in line.windows(2) {
+            let ((x0, y0), (x1, y1)) = (pair[0], pair[1]);
+            samples.extend((0..SAMPLES).map(|k| {
+                let t = k as f64 / SAMPLES as f64;
+                (x0 + t * (x1 - x0), y0 + t * (y1 - y0))
+            }));
+        }
+        samples.extend(line.last());
+    }
+    let covered = |&(_, x, y): &(SeriesLabelPosition, f64, f64)| {
+        samples
+            .iter()
+            .filter(|&&(u, v)| u >= x && u <= x + w && v >= y && v <= y + h)
+            .count()
+    };
+    // `min_by_key` keeps the first of equals: the order above is the order of preference.
+    let best = places
+        .iter()
+        .min_by_key(|p| covered(p))
+        .expect("places to put a legend");
+    best.0.clone()
+}
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     points: &[ChartPoint],
@@ -489,6 +536,15 @@ where
     solvers.dedup();
     solvers.sort_unstable();
     solvers.dedup();
+    // Each series in the plot's fractions (log axes), for `legend_place`.
+    let (xs, ys) = ((t0 / 1.5, t1 * 1.5), (e0 / 1.5, e1 * 1.5));
+    let fraction = |(t, err): (f64, f64)| {
+        (
+            (t / xs.0).ln() / (xs.1 / xs.0).ln(),
+            (err / ys.0).ln() / (ys.1 / ys.0).ln(),
+        )
+    };
+    let mut placed = Vec::new();
     for (k, solver) in solvers.iter().enumerate() {
         let colour = COLOURS[k % COLOURS.len()];
         let mut series: Vec<(f64, f64)> = drawn
@@ -497,6 +553,7 @@ where
             .map(|p| (p.wall_s, p.error))
             .collect();
         series.sort_by(|a, b| a.0.total_cmp(&b.0));
+        placed.push(series.iter().map(|&p| fraction(p)).collect());
         let line = chart
             .draw_series(LineSeries::new(series.clone(), colour.stroke_width(2)))
             .map_err(e)?;
@@ -527,8 +584,26 @@ where
         }
     }
     if fonts {
+        if let Some(f) = floor.filter(|f| *f > 0.0) {
+            placed.push(vec![fraction((xs.0, f)), fraction((xs.1, f))]);
+        }
+        // The legend's box, about: a 20-pixel line and the longest name at 7 pixels a letter,
+        // and 20 pixels a row (plotters' default label font), plus its margins.
+        let entries = solvers.len() + usize::from(floor.is_some_and(|f| f > 0.0));
+        let longest = solvers
+            .iter()
+            .map(|s| s.len())
+            .chain(floor.map(|_| "specimens' spread".len()))
+            .max()
+            .unwrap_or(0);
+        let (pw, ph) = chart.plotting_area().dim_in_pixel();
+        let size = (
+            (40.0 + 7.0 * longest as f64) / pw.max(1) as f64,
+            (10.0 + 20.0 * entries as f64) / ph.max(1) as f64,
+        );
         chart
             .configure_series_labels()
+            .position(legend_place(&placed, size))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()
@@ -540,6 +615,52 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The legend goes where no point or line is: upper right when it is empty (the order of
+    /// preference), elsewhere when the slowest, least accurate runs fill it, and never over the
+    /// middle of the right side, plotters' default, where the slowest runs of this chart lie.
+    #[test]
+    fn the_legend_goes_where_no_point_or_line_is() {
+        let size = (0.3, 0.3);
+        // Error falling with time: upper left to lower right.
+        let falling = vec![vec![(0.05, 0.95), (0.5, 0.5), (0.95, 0.05)]];
+        assert_eq!(
+            legend_place(&falling, size),
+            SeriesLabelPosition::UpperRight
+        );
+        // A solver whose slow runs stay inaccurate fills the upper right; the line from
+        // (0.05, 0.05) to (0.95, 0.95) crosses the lower left too.
+        let rising = vec![vec![(0.05, 0.05), (0.95, 0.95)], vec![(0.9, 0.8)]];
+        assert_eq!(legend_place(&rising, size), SeriesLabelPosition::UpperLeft);
+        // Points in every corner: the middle of the top is free.
+        let corners = vec![
+            vec![(0.05, 0.95)],
+            vec![(0.95, 0.95)],
+            vec![(0.05, 0.05)],
+            vec![(0.95, 0.05)],
+        ];
+        assert_eq!(
+            legend_place(&corners, size),
+            SeriesLabelPosition::UpperMiddle
+        );
+        // The middle of the right side is chosen only when every other place is covered.
+        let right_free: Vec<Vec<(f64, f64)>> = [
+            (0.9, 0.9),
+            (0.1, 0.1),
+            (0.1, 0.9),
+            (0.9, 0.1),
+            (0.5, 0.9),
+            (0.5, 0.1),
+            (0.1, 0.5),
+        ]
+        .iter()
+        .map(|&p| vec![p])
+        .collect();
+        assert_eq!(
+            legend_place(&right_free, size),
+            SeriesLabelPosition::MiddleRight
+        );
+    }
 
     /// Fails if a decade's label loses its zeros (100 was printed "1", 1000 "1") or a fraction
     /// keeps its trailing zeros.
