@@ -584,16 +584,17 @@ where
         }
     }
     if fonts {
-        if let Some(f) = floor.filter(|f| *f > 0.0) {
+        let spread = floor.filter(|f| *f > 0.0);
+        if let Some(f) = spread {
             placed.push(vec![fraction((xs.0, f)), fraction((xs.1, f))]);
         }
         // The legend's box, about: a 20-pixel line and the longest name at 7 pixels a letter,
         // and 20 pixels a row (plotters' default label font), plus its margins.
-        let entries = solvers.len() + usize::from(floor.is_some_and(|f| f > 0.0));
+        let entries = solvers.len() + usize::from(spread.is_some());
         let longest = solvers
             .iter()
             .map(|s| s.len())
-            .chain(floor.map(|_| "specimens' spread".len()))
+            .chain(spread.map(|_| "specimens' spread".len()))
             .max()
             .unwrap_or(0);
         let (pw, ph) = chart.plotting_area().dim_in_pixel();
@@ -617,8 +618,9 @@ mod tests {
     use super::*;
 
     /// The legend goes where no point or line is: upper right when it is empty (the order of
-    /// preference), elsewhere when the slowest, least accurate runs fill it, and never over the
-    /// middle of the right side, plotters' default, where the slowest runs of this chart lie.
+    /// preference), elsewhere when the slowest, least accurate runs fill it, and over the middle
+    /// of the right side (plotters' default, where this chart's slowest runs lie) only when
+    /// every other place is covered.
     #[test]
     fn the_legend_goes_where_no_point_or_line_is() {
         let size = (0.3, 0.3);

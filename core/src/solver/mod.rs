@@ -536,7 +536,7 @@ pub struct SolverSettings {
     /// Sweeps per substep (xpbd, vbd).
     pub iterations: usize,
     /// Newton stops once its update moves no particle by more than this fraction of the
-    /// shortest edge (quasi-Newton also once it changes no velocity by more than 0.1 mm/s).
+    /// shortest edge (quasi-Newton once it also changes no velocity by more than 0.1 mm/s).
     pub newton_tolerance: f64,
     /// Where implicit Euler's first Newton iterate linearises the forces.
     pub linearise_at: Linearisation,

@@ -74,9 +74,9 @@ const TRUST: f64 = 0.5;
 /// The velocity's weight on the step's displacement: v₁ = κ (x₁ − x₀)/h − (κ − 1) v₀ (2:
 /// Newmark, 1: backward Euler).
 const KAPPA: f64 = 2.0;
-/// The iteration stops once its update changes no particle's velocity by more than this, m/s
-/// (or moves none by more than `newton_tolerance` of the shortest edge, which binds only at
-/// steps over a second). A tenth of `references::AT_REST`: with an edge's fraction alone the
+/// The iteration stops once its update changes no particle's velocity by more than this, m/s,
+/// and moves none by more than `newton_tolerance` of the shortest edge (the tighter of the two
+/// only at steps over 20 s per metre of edge: 0.5 s at 2.5 cm). A tenth of `references::AT_REST`: with an edge's fraction alone the
 /// catenary (20 segments, 4 × 20) still moved at 1.6 cm/s after 500 frames and the held fold at
 /// 1.5 cm/s; at 1e-3 m/s the cantilever did not settle (7 mm/s); at 1e-4 all three come to rest
 /// under 0.1 mm/s, and 1e-5 changes nothing more (2026-12-24).
