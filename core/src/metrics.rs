@@ -207,6 +207,12 @@ pub fn penetration(collider: &Collider, x: &[Vec3]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The root-mean-square distance between two configurations of the same particles, m.
+pub fn rms_distance(a: &[Vec3], b: &[Vec3]) -> f64 {
+    let sum: f64 = a.iter().zip(b).map(|(p, q)| (p - q).norm_squared()).sum();
+    (sum / a.len() as f64).sqrt()
+}
+
 pub fn lowest_height(x: &[Vec3]) -> f64 {
     x.iter().map(|p| p.y).fold(f64::INFINITY, f64::min)
 }

@@ -1,7 +1,7 @@
 //! The quasi-Newton solver (`method = "quasi-newton"`, experimental) against theory: what it
 //! meets and where it fails. Its guarantees on scenes are in the workspace's `tests/`.
 
-use weft_core::references;
+use weft_core::{metrics, references};
 use weft_core::{Method, SolverSettings};
 
 fn settings(substeps: usize, iterations: usize) -> SolverSettings {
@@ -52,12 +52,7 @@ fn quasi_newton_converges_at_short_steps_on_a_soft_sheet() {
             };
             let x = references::swing(&model, &run)
                 .unwrap_or_else(|e| panic!("k = {stiffness}, {substeps} substeps: {e}"));
-            let sum: f64 = x
-                .iter()
-                .zip(&converged)
-                .map(|(a, b)| (a - b).norm_squared())
-                .sum();
-            let rms = (sum / x.len() as f64).sqrt() / references::SWING_SIZE;
+            let rms = metrics::rms_distance(&x, &converged) / references::SWING_SIZE;
             assert!(rms < 0.01, "k = {stiffness}, {substeps} substeps: {rms}");
         }
     }

@@ -14,7 +14,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
 use weft_core::solver::explicit::stable_step;
-use weft_core::{Method, SolverSettings, Vec3};
+use weft_core::{metrics, Method, SolverSettings, Vec3};
 
 use crate::bench;
 use weft_core::references;
@@ -190,7 +190,7 @@ pub fn run(
         let mut pairs = Vec::new();
         for (i, a) in positions.iter().enumerate() {
             for b in &positions[i + 1..] {
-                pairs.push(rms_distance(a, b));
+                pairs.push(metrics::rms_distance(a, b));
             }
         }
         let position_floor = (!pairs.is_empty()).then(|| mean_and_spread(&pairs).0);
@@ -240,7 +240,7 @@ pub fn run(
                         }
                         wall += r.wall_s;
                         drapes.push(r.drape_coefficient);
-                        errors.push(rms_distance(&x, reference_x));
+                        errors.push(metrics::rms_distance(&x, reference_x));
                     }
                     point.specimens = c.positions.len();
                     point.reference_drape = Some(c.drape);
@@ -275,11 +275,6 @@ pub fn run(
         }
     }
     Ok(points)
-}
-
-fn rms_distance(a: &[Vec3], b: &[Vec3]) -> f64 {
-    let sum: f64 = a.iter().zip(b).map(|(p, q)| (p - q).norm_squared()).sum();
-    (sum / a.len() as f64).sqrt()
 }
 
 /// Writes `NAME.csv`, `NAME.json`, `NAME.svg` and `NAME.png` into `dir`; returns their paths.

@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
-use weft_core::{Method, SolverSettings};
+use weft_core::{metrics, Method, SolverSettings};
 
 pub use weft_core::references::{sheet_model, swing, SWING_FRAMES as FRAMES, SWING_SIZE as SIZE};
 
@@ -73,12 +73,7 @@ pub fn run(methods: &[Method]) -> Vec<Cell> {
                 let (verdict, error) = match swing(&model, &settings) {
                     Err(_) => (Verdict::Exploded, f64::NAN),
                     Ok(x) => {
-                        let sum: f64 = x
-                            .iter()
-                            .zip(&reference)
-                            .map(|(a, b)| (a - b).norm_squared())
-                            .sum();
-                        let error = (sum / x.len() as f64).sqrt() / SIZE;
+                        let error = metrics::rms_distance(&x, &reference) / SIZE;
                         let v = if error > 0.05 {
                             Verdict::Inaccurate
                         } else {
