@@ -76,10 +76,11 @@ const TRUST: f64 = 0.5;
 const KAPPA: f64 = 2.0;
 /// The iteration stops once its update changes no particle's velocity by more than this, m/s,
 /// and moves none by more than `newton_tolerance` of the shortest edge (the tighter of the two
-/// only at steps over 20 s per metre of edge: 0.5 s at 2.5 cm). A tenth of `references::AT_REST`: with an edge's fraction alone the
-/// catenary (20 segments, 4 × 20) still moved at 1.6 cm/s after 500 frames and the held fold at
-/// 1.5 cm/s; at 1e-3 m/s the cantilever did not settle (7 mm/s); at 1e-4 all three come to rest
-/// under 0.1 mm/s, and 1e-5 changes nothing more (2026-12-24).
+/// only at steps over 20 s per metre of edge: 0.5 s at 2.5 cm). A tenth of
+/// `references::AT_REST`: with an edge's fraction alone the catenary (20 segments, 4 × 20) still
+/// moved at 1.6 cm/s after 500 frames and the held fold at 1.5 cm/s; at 1e-3 m/s the cantilever
+/// did not settle (7 mm/s); at 1e-4 all three come to rest under 0.1 mm/s, and 1e-5 changes
+/// nothing more (2026-12-24).
 const VELOCITY_TOLERANCE: f64 = 1e-4;
 /// The share of the yarns' stiffness that H₀ gives motion along the normal.
 const TRANSVERSE: f64 = 1e-2;
