@@ -10,9 +10,10 @@
 //! substeps the tablecloth keeps an alternating velocity to frame 100 (0.07–0.28 m/s, its
 //! positions within 2 mm) that ten times the Rayleigh damping does not remove; keeping the last
 //! substep's acceleration (Newmark β_N = 0.6, ρ∞ = 0.41) stops it but raises the drape by 2–4
-//! points (`docs/measurements.md`, 2026-12-24, night). That rise is the single Newton
-//! iterate's: with three, four substeps drape within 0.3 points of the converged cloth at
-//! N = 40, but the cloth no longer comes to rest, with or without β_N = 0.6 (2026-12-25).
+//! points (`docs/measurements.md`, 2026-12-24, night). Most of that rise is the single Newton
+//! iterate's: at four substeps capped at three iterates, N = 40 drapes within 0.3 points of
+//! the converged cloth, but let converge (4.6 iterates a substep) 0.5 points over it, and no
+//! long step with more iterates comes to rest, with or without β_N = 0.6 (2026-12-25).
 //! One linearisation at x₀ gives Baraff–Witkin's system with ½ h² in place of h²:
 //!
 //!   (M + h D + ½ h² K) Δv = h (f(x₀) + M g − D v₀ − h K v₀),   D = β K (Rayleigh damping),
