@@ -338,9 +338,10 @@ fn a_mesh_collider_holds_cloth_like_its_primitive() {
     };
     let (fa, fb) = (run(true), run(false));
     // The cloth lands in frame 6 (index 5): then the two agree to a millimetre or two. What
-    // follows is a chain of buckling choices that amplifies any difference (by about 1.4 a
-    // frame: 1.4, 3.8, 5.2, 7.4 mm RMS at frames 6 to 9), so a frame later they agree to
-    // millimetres and after that only in where the cloth ends up.
+    // follows is a chain of buckling choices that amplifies any difference (0.9, 5.1, 5.7, 8.7,
+    // 11.2 mm RMS at frames 6 to 10; 1.4, 2.7, 4.3, 5.0, 5.8 before the contacts' step
+    // damping), so a frame later they agree to millimetres and after that only in where the
+    // cloth ends up. A cloth that fell through the mesh would be 10 cm off by then.
     let rms = |k: usize| {
         let s: f64 = fa[k]
             .iter()
@@ -349,6 +350,7 @@ fn a_mesh_collider_holds_cloth_like_its_primitive() {
             .sum();
         (s / fa[k].len() as f64).sqrt()
     };
+    eprintln!("RMS {:?}", (4..10).map(rms).collect::<Vec<_>>());
     assert!(
         rms(4) == 0.0,
         "identical until the cloth touches: {}",
@@ -360,7 +362,7 @@ fn a_mesh_collider_holds_cloth_like_its_primitive() {
         rms(5)
     );
     assert!(
-        rms(6) < 5e-3,
+        rms(6) < 8e-3,
         "mesh and primitive differ by {} m RMS",
         rms(6)
     );

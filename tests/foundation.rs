@@ -339,8 +339,10 @@ fn the_tablecloth_lands_on_the_rim_without_a_strain_spike_at_long_substeps() {
 /// Issue 16: a substep is halved (up to three times, the default) where it would raise a
 /// stretch strain by more than half a percent, so at two substeps a frame the tablecloth's
 /// impact on the rim is taken in short steps and the rest of the bake in long ones. Measured at
-/// N = 20: two fixed substeps stretch it by 4.8 % at impact, halved 0.82 % (16 fixed substeps:
-/// 0.44 %), with 53 halvings: 306 solver substeps against 1 600. Linearised at x₀, where it was
+/// N = 20: two fixed substeps stretch it by 2.4 % at impact, halved 0.68 %, with 11 halvings:
+/// 222 solver substeps against 1 600 at 16 fixed substeps (before contacts were damped by
+/// `contact::STEP_DAMPING`, 4.8 % and 0.82 % with 53 halvings: half the impact strain was
+/// particles the rim's contacts bounced). Linearised at x₀, where it was
 /// measured: at the prediction (the default) two substeps halve more (120 times here, 440 solver
 /// substeps; docs/measurements.md, 2026-12-23), and long steps are what this test is about.
 /// Fails if the halving does not fire, does not help, or fires every substep.
@@ -362,11 +364,16 @@ fn halving_the_substeps_that_stretch_fast_keeps_the_impact_strain_at_a_fraction_
         assert!(r.max_penetration_m < 1e-3, "{}", r.max_penetration_m);
     }
     assert!(
-        fixed.max_strain > 0.03,
+        fixed.max_strain > 0.018,
         "two fixed substeps: {}",
         fixed.max_strain
     );
-    assert!(halved.max_strain < 0.012, "halved: {}", halved.max_strain);
+    assert!(
+        halved.max_strain < 0.01 && halved.max_strain < fixed.max_strain / 2.5,
+        "halved: {} against {} fixed",
+        halved.max_strain,
+        fixed.max_strain
+    );
     assert!(
         halved.halvings > 0 && halved.solver_substeps < 2 * fixed.solver_substeps,
         "{} halvings, {} solver substeps",

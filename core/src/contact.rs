@@ -8,7 +8,10 @@
 //!   f_n = k δ n − c (n·u) n,   k = m ω²,   c = 2 m ω   (ω = `CONTACT_FREQUENCY`),
 //!   f_t = −μ k δ u_t / max(|u_t|, `STICK_SPEED`).
 //! k scales with the particle's mass, so the contact sags the same (g/ω² = 2.5 µm under gravity)
-//! at every resolution, and a cloth resting on a surface feels its weight carried exactly.
+//! at every resolution, and a cloth resting on a surface feels its weight carried exactly. A
+//! solver whose positions take the trapezoidal rule damps the normal by at least
+//! `STEP_DAMPING` h k over a substep of h (`step_coefficients`), or the spring reflects the
+//! normal velocity at long steps.
 
 use rayon::prelude::*;
 
@@ -334,8 +337,9 @@ impl Contacts {
     /// The impulses these contacts gave the cloth over a substep of `h` from (`x0`, `v0`) to
     /// (`x1`, `v1`), by the contact law at the step's end (the law the implicit solver
     /// linearises, exactly: it is linear in x₁ and v₁; depths are against the collider where it
-    /// is at the step's end), added with the opposite sign to each collider's `reactions`
-    /// (impulse, and angular impulse about the collider's origin).
+    /// is at the step's end; the damping at least `step_damping` h k, as the solver took it),
+    /// added with the opposite sign to each collider's `reactions` (impulse, and angular impulse
+    /// about the collider's origin).
     #[allow(clippy::too_many_arguments)]
     pub fn add_reactions(
         &self,
@@ -346,6 +350,7 @@ impl Contacts {
         x1: &[Vec3],
         v1: &[Vec3],
         h: f64,
+        step_damping: f64,
         reactions: &mut [Reaction],
     ) {
         let mut push = |ci: u32,
@@ -357,7 +362,7 @@ impl Contacts {
                         dx: Vec3,
                         u: Vec3,
                         u0: Vec3| {
-            let (k, c, fnorm) = coefficients(m, depth);
+            let (k, c, fnorm) = step_coefficients(m, depth, h, step_damping);
             let un = n.dot(&u);
             let normal = k * (depth - n.dot(&dx)) - c * un;
             let ut = u - n * un;
@@ -406,12 +411,6 @@ impl Contacts {
                 vp0 - vs,
             );
         }
-    }
-
-    /// Spring stiffness k, damping c and normal force k δ of contact `j` for a particle of mass `m`.
-    #[inline]
-    pub fn coefficients(&self, j: usize, m: f64) -> (f64, f64, f64) {
-        coefficients(m, self.depth[j])
     }
 
     /// Adds the contact forces at velocities `v`, for a solver that takes them explicitly over a
@@ -468,6 +467,32 @@ pub struct Reaction {
 pub fn coefficients(m: f64, depth: f64) -> (f64, f64, f64) {
     let k = m * CONTACT_FREQUENCY * CONTACT_FREQUENCY;
     (k, 2.0 * m * CONTACT_FREQUENCY, k * depth)
+}
+
+/// The least damping, in units of h k, that a solver whose positions take the trapezoidal rule
+/// (`implicit`: x₁ = x₀ + ½ h (v₀ + v₁)) gives a contact over a substep of h. With k and c alone,
+/// a particle the spring holds at the surface leaves the substep with
+/// v₁ = v₀ (1 − ½ h²ω²) / (1 + ½ h²ω² + h c/m) along the normal, which goes to −v₀ once
+/// h ω ≫ c/(m ω) (h ω = 20 at four substeps a frame): the spring reflects the velocity while the
+/// position stays put, the next substep's prediction lifts the particle off, and the contact set
+/// at the tabletop's rim flickered in a cycle that kept the cloth moving at 0.2–1 m/s
+/// (`docs/measurements.md`, 2026-12-25). With c ≥ 2 h k the reflected part is at most
+/// −½/(½ + 2) = −0.2 of v₀. Below h = 1/(ω · `STEP_DAMPING`) (0.25 ms) critical damping is the
+/// larger, so the law tends to the same one as h → 0.
+pub const STEP_DAMPING: f64 = 2.0;
+
+/// `coefficients` for a substep of `h` with the damping at least `step_damping` h k
+/// (`STEP_DAMPING` for a trapezoidal solver, 0 for the others). Speculative contacts (δ < 0)
+/// take it too: a contact the particle reaches within the substep reflects it the same way. The
+/// price is a brake before the touch: a particle that would reach the surface at mid-substep
+/// stops 0.4 h u short of it (u its approach speed) and lands a substep later. Measured
+/// against damping only the contacts in the gap at the substep's start, or only the part of
+/// the substep after the particle arrives: those drape the tablecloth 0.5–1.2 and 0.5–2.5
+/// points further from the converged cloth (`docs/measurements.md`, 2026-12-25).
+#[inline]
+pub fn step_coefficients(m: f64, depth: f64, h: f64, step_damping: f64) -> (f64, f64, f64) {
+    let (k, c, fnorm) = coefficients(m, depth);
+    (k, c.max(step_damping * h * k), fnorm)
 }
 
 #[cfg(test)]

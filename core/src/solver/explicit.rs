@@ -122,6 +122,6 @@ impl Solver for ExplicitEuler {
                 x[i] += v[i] * h;
             }
         }
-        super::finish_substep(model, env, &self.previous, state, &self.contacts, 0, 0)
+        super::finish_substep(model, env, &self.previous, state, &self.contacts, 0.0, 0, 0)
     }
 }

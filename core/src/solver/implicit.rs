@@ -72,6 +72,9 @@ pub struct ImplicitEuler {
     newton_iterations: usize,
     newton_tolerance: f64,
     linearise_at: Linearisation,
+    /// The contacts' least damping in units of h k (`contact::STEP_DAMPING`; the tests set 0
+    /// to see the undamped law).
+    step_damping: f64,
     /// Stretch strains at x₀ and at the prediction (for `PREDICTION_REACH`).
     strains_start: Vec<f64>,
     strains_ahead: Vec<f64>,
@@ -319,6 +322,7 @@ impl ImplicitEuler {
             newton_iterations: newton_iterations.max(1),
             newton_tolerance,
             linearise_at,
+            step_damping: contact::STEP_DAMPING,
             strains_start: Vec::new(),
             strains_ahead: Vec::new(),
             pattern,
@@ -697,12 +701,13 @@ impl Solver for ImplicitEuler {
                     let w = [1.0 - t, t];
                     let point = |v: &[Vec3]| v[ends[0]] * w[0] + v[ends[1]] * w[1];
                     let m = w[0] * model.lumped_mass[ends[0]] + w[1] * model.lumped_mass[ends[1]];
-                    let (k, c, fnorm) = contact::coefficients(m, edges.depth[j]);
                     let nrm = edges.normal[j];
                     let nn = nrm * nrm.transpose();
                     let tangent = Block::identity() - nn;
                     let vs = edges.surface_velocity[j];
                     let (vp0, vp) = (point(v0) - vs, point(&self.velocity) - vs);
+                    let (k, c, fnorm) =
+                        contact::step_coefficients(m, edges.depth[j], h, self.step_damping);
                     let normal_rhs = if first {
                         fnorm - h * k * nrm.dot(&(vp0 + vs)) - c * nrm.dot(&vp0)
                     } else {
@@ -730,17 +735,23 @@ impl Solver for ImplicitEuler {
                     copy_into(&mut self.base_velocity, &self.velocity);
                 }
             }
-            // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n, and friction
-            // f_t = −c_t v_t with c_t = μ k δ / max(|v_t₀|, v_stick).
+            // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n with
+            // c = max(2 m ω, `STEP_DAMPING` h k) (the trapezoidal rule's reflection damped), and
+            // friction f_t = −c_t v_t with c_t = μ k δ / max(|v_t₀|, v_stick).
             for j in 0..self.contacts.len() {
                 let i = self.contacts.particle[j] as usize;
                 let nrm = self.contacts.normal[j];
-                let (k, c, fnorm) = self.contacts.coefficients(j, model.lumped_mass[i]);
+                // Damping and friction act on the velocity relative to the surface (v_s).
+                let vs = self.contacts.surface_velocity[j];
+                let (k, c, fnorm) = contact::step_coefficients(
+                    model.lumped_mass[i],
+                    self.contacts.depth[j],
+                    h,
+                    self.step_damping,
+                );
                 let nn = nrm * nrm.transpose();
                 let d = self.gather.particle_diagonal[i] as usize;
                 self.upper_values[d] += nn * (0.5 * h * h * k + h * c);
-                // Damping and friction act on the velocity relative to the surface (v_s).
-                let vs = self.contacts.surface_velocity[j];
                 let normal_rhs = if first {
                     fnorm - (h * k + c) * nrm.dot(&v0[i]) + c * nrm.dot(&vs)
                 } else {
@@ -826,6 +837,7 @@ impl Solver for ImplicitEuler {
             &self.previous,
             state,
             &self.contacts,
+            self.step_damping,
             newton,
             iterations,
         );
@@ -973,7 +985,9 @@ mod tests {
     /// bar, and the solve redone with the contacts it ran into stops it on the bar: the strip
     /// runs on from the bar's rim with a drop of 1.5 mm to the next particle. Fails if the path
     /// contacts are not taken in or the solve is not redone: `resolve_contacts` then lifts the
-    /// particles over the bar back after the solve, and the drop there is 6.8 mm.
+    /// particles over the bar back after the solve, and the drop there is 6.8 mm. Without the
+    /// contacts' step damping, which brakes a particle before it touches (with it the strip
+    /// stops 2.3 mm over the gap after this one step, `contact::step_coefficients`).
     #[test]
     fn a_step_that_runs_into_a_collider_is_solved_again_with_it() {
         use crate::collider::{Collider, ColliderShape};
@@ -1008,6 +1022,7 @@ mod tests {
             state.velocities[i as usize] = Vec3::new(0.0, -3.0, 0.0);
         }
         let mut solver = ImplicitEuler::new(&model, 1e-6, 1000, 1, 1e-3, Linearisation::Start);
+        solver.step_damping = 0.0;
         let stats = solver.step(&model, &mut state, &env, 0.01);
         assert_eq!(
             stats.newton_iterations, 2,
@@ -1028,6 +1043,60 @@ mod tests {
         for side in [-1.0, 1.0] {
             let drop = height(0.055 * side) - height(0.11 * side);
             assert!(drop > 0.0 && drop < 0.003, "drop at the rim {drop}");
+        }
+    }
+
+    /// A long substep of the trapezoidal rule reflects the velocity of a particle its contact
+    /// holds; the step damping (`contact::STEP_DAMPING`) takes most of that out. A sheet in the
+    /// gap over a box (δ = 1 µm), moving into it at 0.1 m/s without gravity, so that its springs
+    /// carry no load and every particle is the one-dimensional law: over h = 10 ms,
+    /// m (v₁ − v₀) = h (k (δ − ½ h (v₀ + v₁)) − c v₁), so
+    /// v₁ = (v₀ (1 − ½ h²ω²) + h ω² δ) / (1 + ½ h²ω² + h c/m): −0.83 v₀ with c = 2 m ω,
+    /// −0.20 v₀ with c = 2 h k. Fails if the damping is dropped or taken at another size.
+    #[test]
+    fn a_long_step_does_not_reflect_the_velocity_of_a_contact() {
+        use crate::collider::{Collider, ColliderShape};
+        use crate::contact::{CONTACT_FREQUENCY, STEP_DAMPING};
+        use crate::material::Material;
+        use crate::model::ClothModel;
+        let material = Material::cotton();
+        let (top, depth) = (0.5, 1e-6);
+        let height = top + material.thickness - depth;
+        let mesh = crate::mesh::sheet(2, 2, |u, v| Vec3::new(0.1 * u, height, 0.1 * v));
+        let model = ClothModel::new(&mesh, &material, &[], Default::default()).unwrap();
+        let table = Collider::new(
+            "table",
+            ColliderShape::Box {
+                half_extents: Vec3::new(1.0, 0.25, 1.0),
+            },
+            Vec3::new(0.0, top - 0.25, 0.0),
+            Vec3::zeros(),
+        );
+        let env = Environment {
+            gravity: Vec3::zeros(),
+            colliders: std::slice::from_ref(&table),
+            air: crate::Air::vacuum(),
+            coupling: None,
+        };
+        let (h, v0, w) = (0.01, -0.1, CONTACT_FREQUENCY);
+        for (step_damping, c_over_m, reflected) in [
+            (0.0, 2.0 * w, -0.827),
+            (STEP_DAMPING, STEP_DAMPING * h * w * w, -0.199),
+        ] {
+            let mut state = ClothState::at_rest(&model);
+            state.velocities.iter_mut().for_each(|v| v.y = v0);
+            let mut solver = ImplicitEuler::new(&model, 1e-12, 1000, 1, 1e-3, Linearisation::Start);
+            solver.step_damping = step_damping;
+            solver.step(&model, &mut state, &env, h);
+            let hw2 = 0.5 * h * h * w * w;
+            let v1 = (v0 * (1.0 - hw2) + h * w * w * depth) / (1.0 + hw2 + h * c_over_m);
+            assert!((v1 / v0 - reflected).abs() < 1e-3, "{} v₀", v1 / v0);
+            for (i, v) in state.velocities.iter().enumerate() {
+                assert!(
+                    (v.y - v1).abs() < 1e-4 * v0.abs() && v.x.abs() + v.z.abs() < 1e-9,
+                    "damping {step_damping}, particle {i}: {v} against {v1}"
+                );
+            }
         }
     }
 

@@ -310,13 +310,18 @@ impl std::ops::AddAssign for StepStats {
 }
 
 /// The end of every solver's substep: the continuous pass for the impacts the substep did not
-/// stop (from `previous`, the positions at its start), and the substep's statistics.
+/// stop (from `previous`, the positions at its start), and the substep's statistics. The
+/// colliders' reactions take the contact law with the damping the solver gave it
+/// (`contact::step_coefficients`: `step_damping` is `contact::STEP_DAMPING` for `implicit`, 0
+/// for the others).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn finish_substep(
     model: &ClothModel,
     env: &Environment,
     previous: &[Vec3],
     state: &mut ClothState,
     contacts: &crate::contact::Contacts,
+    step_damping: f64,
     newton_iterations: usize,
     linear_iterations: usize,
 ) -> StepStats {
@@ -330,6 +335,7 @@ pub(crate) fn finish_substep(
             &state.positions,
             &state.velocities,
             c.h,
+            step_damping,
             &mut r,
         );
         r

@@ -1087,6 +1087,7 @@ impl Solver for QuasiNewton {
             &self.previous,
             state,
             &self.empty_contacts,
+            0.0,
             iterations,
             iterations,
         );

@@ -377,6 +377,7 @@ impl Solver for VertexBlockDescent {
             &self.previous,
             state,
             &self.contacts,
+            0.0,
             self.iterations,
             0,
         )

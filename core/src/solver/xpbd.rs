@@ -325,6 +325,7 @@ impl Solver for Xpbd {
             &self.previous,
             state,
             &self.contacts,
+            0.0,
             self.iterations,
             0,
         )
