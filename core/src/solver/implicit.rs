@@ -985,9 +985,9 @@ mod tests {
     /// bar, and the solve redone with the contacts it ran into stops it on the bar: the strip
     /// runs on from the bar's rim with a drop of 1.5 mm to the next particle. Fails if the path
     /// contacts are not taken in or the solve is not redone: `resolve_contacts` then lifts the
-    /// particles over the bar back after the solve, and the drop there is 6.8 mm. Without the
-    /// contacts' step damping, which brakes a particle before it touches (with it the strip
-    /// stops 2.3 mm over the gap after this one step, `contact::step_coefficients`).
+    /// particles over the bar back after the solve, and the drop there is 6.8 mm. The step is
+    /// taken without the contacts' step damping, which brakes a particle before it touches: with
+    /// it the strip stops 2.3 mm over the gap after this one step (`contact::step_coefficients`).
     #[test]
     fn a_step_that_runs_into_a_collider_is_solved_again_with_it() {
         use crate::collider::{Collider, ColliderShape};
