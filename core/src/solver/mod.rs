@@ -485,9 +485,11 @@ pub enum Linearisation {
     /// iterate from v₁ = v₀, at the same cost. The folds' friction stays linearised at x₀ (a
     /// slider sticking there can look slipping at the prediction, and the cloth would never
     /// settle), and a substep whose prediction stretches the cloth far is linearised at x₀.
-    /// The default: at 12 substeps it drapes the tablecloth at N = 20, 40 and 80 nearer the
-    /// converged drape than `Start` at 16, at 0.8–0.93× the CPU time; at 8 or 10 it drapes
-    /// N = 20 (12 cm elements) 5–6 points stiffer (`docs/measurements.md`, 2026-12-24).
+    /// The default: at 12 substeps it drapes the tablecloth as near the converged drape as
+    /// `Start` at 16 or nearer, at 0.84–1.0× the CPU time (N = 40, three specimens: 12.42
+    /// against 12.73, converged 12.24; N = 80: 9.58 against 9.61), but N = 20 (12 cm elements)
+    /// falls into a stiff fold mode, 31.2 against `Start`'s 17.9, converged 16.9
+    /// (`docs/measurements.md`, 2026-12-25).
     #[default]
     Prediction,
 }
