@@ -350,7 +350,6 @@ fn a_mesh_collider_holds_cloth_like_its_primitive() {
             .sum();
         (s / fa[k].len() as f64).sqrt()
     };
-    eprintln!("RMS {:?}", (4..10).map(rms).collect::<Vec<_>>());
     assert!(
         rms(4) == 0.0,
         "identical until the cloth touches: {}",
