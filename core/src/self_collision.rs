@@ -9,8 +9,16 @@
 //! back to it, split by inverse mass (Δ = (h − s) / (1/m_p + Σ wᵢ²/mᵢ)), and the approaching
 //! normal velocity removed the same way (inelastic). Repeated a few sweeps.
 //!
+//! A particle resting on a collider (within 1.25 thicknesses of it) has no inverse mass along
+//! the collider's normal for a push into it: a layer lying on the floor carries the one above
+//! instead of being pressed into the floor's gap, where the collider pass, run before this one,
+//! cannot push it back within the substep (shock propagation, Guendelman, Bridson & Fedkiw
+//! 2003). Without it, a folded sheet's lower layer sank 0.8 mm into the floor's 2 mm gap at four
+//! substeps a frame (0.24 mm at 12), its upper half with it.
+//!
 //! Off unless the scene asks for it; a cloth without it never builds the hash.
 
+use crate::collider::Collider;
 use crate::model::ClothModel;
 use crate::state::ClothState;
 use crate::Vec3;
@@ -31,6 +39,19 @@ pub struct SelfCollision {
     /// two sides are closer than the thickness by construction, and bending keeps them apart).
     first: Vec<u32>,
     neighbours: Vec<u32>,
+    /// Per particle: the normal of the collider it rests on, or zero (see the module's doc).
+    support: Vec<Vec3>,
+}
+
+/// The share of `push` (a direction) a particle with inverse mass `inv` and support normal `n`
+/// moves by: `inv` push, less its part into the support.
+fn mobility(inv: f64, n: &Vec3, push: Vec3) -> Vec3 {
+    let into = push.dot(n);
+    if into < 0.0 {
+        (push - n * into) * inv
+    } else {
+        push * inv
+    }
 }
 
 fn key(c: [i64; 3]) -> u64 {
@@ -161,26 +182,29 @@ impl SelfCollision {
             if s >= h || s < -(moved + h) {
                 continue;
             }
-            let ip = inv_mass(p);
-            let it = [a, b, c].map(inv_mass);
-            let denom = ip + (0..3).map(|k| w[k] * w[k] * it[k]).sum::<f64>();
-            if denom <= 0.0 {
+            // Each particle's move per unit of the pair's push, along n for p and −n for the
+            // triangle's corners weighted by w; the push d closes the gap h − s.
+            let sup = &self.support;
+            let mp = mobility(inv_mass(p), &sup[p], n);
+            let mt = [a, b, c].map(|v| mobility(inv_mass(v), &sup[v], -n));
+            let denom = n.dot(&mp) - (0..3).map(|k| w[k] * w[k] * n.dot(&mt[k])).sum::<f64>();
+            if denom <= 1e-12 * (inv_mass(p) + [a, b, c].map(inv_mass).iter().sum::<f64>()) {
                 continue;
             }
             found += 1;
             let d = (h - s) / denom;
-            state.positions[p] += n * (d * ip);
+            state.positions[p] += mp * d;
             for (k, &v) in [a, b, c].iter().enumerate() {
-                state.positions[v] -= n * (d * w[k] * it[k]);
+                state.positions[v] += mt[k] * (d * w[k]);
             }
             let vel = &state.velocities;
             let vq = vel[a] * w[0] + vel[b] * w[1] + vel[c] * w[2];
             let approach = (vel[p] - vq).dot(&n);
             if approach < 0.0 {
                 let j = -approach / denom;
-                state.velocities[p] += n * (j * ip);
+                state.velocities[p] += mp * j;
                 for (k, &v) in [a, b, c].iter().enumerate() {
-                    state.velocities[v] -= n * (j * w[k] * it[k]);
+                    state.velocities[v] += mt[k] * (j * w[k]);
                 }
             }
         }
@@ -188,12 +212,29 @@ impl SelfCollision {
     }
 
     /// Pushes apart every particle and triangle closer than the cloth's thickness (or that
-    /// crossed during the substep). Returns the pairs resolved.
-    pub fn resolve(&mut self, model: &ClothModel, state: &mut ClothState) -> usize {
+    /// crossed during the substep), particles resting on `colliders` carrying the others.
+    /// Returns the pairs resolved.
+    pub fn resolve(
+        &mut self,
+        model: &ClothModel,
+        state: &mut ClothState,
+        colliders: &[Collider],
+    ) -> usize {
         if self.first.len() != model.particle_count() + 1 {
             self.build_neighbours(model);
         }
         let h = model.material.thickness.max(1e-4);
+        let resting = 1.25 * h;
+        self.support.clear();
+        self.support.extend(state.positions.iter().map(|p| {
+            colliders
+                .iter()
+                .filter(|c| c.may_touch(p, resting))
+                .map(|c| c.signed_distance(p))
+                .filter(|&(d, _)| d < resting)
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map_or(Vec3::zeros(), |(_, n)| n)
+        }));
         let cell = (model.longest_edge * 1.5).max(4.0 * h);
         let coord = |p: &Vec3| -> [i64; 3] {
             [

@@ -47,7 +47,7 @@ impl Cloth {
         let work = self.solver.step(&self.model, &mut self.state, env, h);
         stats.work += work;
         if let Some(sc) = &mut self.self_collision {
-            stats.self_collision_pairs += sc.resolve(&self.model, &mut self.state);
+            stats.self_collision_pairs += sc.resolve(&self.model, &mut self.state, env.colliders);
         }
         if self.model.hinges.have_friction() {
             let s = &mut self.state;
