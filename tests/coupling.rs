@@ -175,8 +175,11 @@ fn a_fast_drop_onto_a_thin_plate_ends_on_top() {
     }
 }
 
-/// A cloth patch on a plane tilted by θ: with friction above tan θ it stays; below, it slides
-/// with a = g (sin θ − μ cos θ), within 5 %.
+/// A cloth patch on a plane tilted by θ: with friction above tan θ it stays, within 0.1 mm over
+/// a second (`STICK_SPEED` for a second); below, it slides with a = g (sin θ − μ cos θ), within
+/// 5 %. With friction only as the damper lagged at the substep's start, the patch crept 0.70 mm
+/// at 12 substeps a frame and 5.3 mm at 4; solved again as stuck (`ImplicitEuler::stick`),
+/// 0.073 mm at 2, 4 and 12 substeps, 0.58 mm at 8 (its first substep, a first touch, slides).
 #[test]
 fn friction_on_a_tilted_plane() {
     let slide = |theta_deg: f64, mu: f64| -> (f64, f64) {
@@ -219,7 +222,7 @@ fn friction_on_a_tilted_plane() {
         (at[1].1, a)
     };
     let (moved, _) = slide(20.0, 0.5);
-    assert!(moved.abs() < 1e-3, "μ = 0.5 > tan 20°: moved {moved} m");
+    assert!(moved.abs() < 1e-4, "μ = 0.5 > tan 20°: moved {moved} m");
     let (_, a) = slide(30.0, 0.3);
     let expected = 9.81 * (30f64.to_radians().sin() - 0.3 * 30f64.to_radians().cos());
     assert!(
@@ -230,10 +233,12 @@ fn friction_on_a_tilted_plane() {
 
 /// A sheet folded onto itself (its upper half 6 cm above the lower, joined by the fold) falls onto
 /// the floor: with self-collision the upper half comes to rest on the lower, a thickness above
-/// it; without, it falls through it to the floor.
+/// it, and the lower half stays on the floor's gap (a thickness) instead of being pressed into
+/// it (without the pass's support by the floor: 1.1 mm of the 2 mm gap at four substeps a
+/// frame); without self-collision the upper half falls through the lower to the floor.
 #[test]
 fn self_collision_keeps_a_folded_sheet_from_passing_through_itself() {
-    let run = |self_collision: bool| -> (f64, usize) {
+    let run = |self_collision: bool| -> (f64, usize, f64) {
         let material = weft_core::Material::cotton();
         let (l, r, y0) = (0.3, 0.03, material.thickness * 1.5);
         let total = 2.0 * l + std::f64::consts::PI * r;
@@ -281,20 +286,31 @@ fn self_collision_keeps_a_folded_sheet_from_passing_through_itself() {
             })
             .map(|(x, _)| x.y)
             .fold(f64::INFINITY, f64::min);
-        (lowest, pairs)
+        // The lowest particle of all: the lower half, on the floor.
+        let floor = c
+            .state
+            .positions
+            .iter()
+            .map(|x| x.y)
+            .fold(f64::INFINITY, f64::min);
+        (lowest, pairs, floor)
     };
     let thickness = weft_core::Material::cotton().thickness;
-    let (through, none) = run(false);
+    let (through, none, _) = run(false);
     assert_eq!(none, 0, "off, the pass never runs");
     assert!(
         through < 1.5 * thickness,
         "without self-collision the halves pass: {through}"
     );
-    let (held, pairs) = run(true);
+    let (held, pairs, floor) = run(true);
     assert!(pairs > 0);
     assert!(
         held > 1.7 * thickness,
         "the upper half must lie on the lower: {held}"
+    );
+    assert!(
+        floor > 0.9 * thickness,
+        "the lower half must rest on the floor's gap of {thickness} m, not in it: {floor}"
     );
 }
 

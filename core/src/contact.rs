@@ -11,7 +11,10 @@
 //! at every resolution, and a cloth resting on a surface feels its weight carried exactly. A
 //! solver whose positions take the trapezoidal rule damps the normal by at least
 //! `STEP_DAMPING` h k over a substep of h (`step_coefficients`), or the spring reflects the
-//! normal velocity at long steps.
+//! normal velocity at long steps; `implicit` also solves a substep again with the damper of
+//! a contact on a still collider that broke Coulomb's law at its end (stuck where its friction
+//! impulse could have stopped it, sliding where the lagged damper held it harder than μ f_n),
+//! which f_t lagged at the substep's start misses at long steps.
 
 use rayon::prelude::*;
 

@@ -65,6 +65,9 @@ const CONTACT_PASSES: usize = 2;
 /// solve (shallower ones are left to `collider::resolve_contacts`: its move strains an edge by
 /// at most about this fraction).
 const DEEP: f64 = 0.005;
+/// A contact whose friction damper pulled harder than Coulomb's bound μ N by more than this
+/// fraction is solved again sliding (`ImplicitEuler::stick`).
+const RELEASE: f64 = 0.1;
 
 pub struct ImplicitEuler {
     tolerance: f64,
@@ -106,6 +109,10 @@ pub struct ImplicitEuler {
     base_rhs: Vec<Vec3>,
     base_velocity: Vec<Vec3>,
     contacts: Contacts,
+    /// Per particle contact: the friction damper (N·s/m) `stick` set for it this substep, 0
+    /// where the law's holds; and whether it was released (set sliding).
+    damper: Vec<f64>,
+    released: Vec<bool>,
     /// Who adds to each particle's right-hand side and to each block (see `Gather`).
     gather: Gather,
     /// Per spring (stretch, then bend): its right-hand side on end a, and its block of A.
@@ -346,6 +353,8 @@ impl ImplicitEuler {
             base_rhs: Vec::new(),
             base_velocity: Vec::new(),
             contacts: Contacts::default(),
+            damper: Vec::new(),
+            released: Vec::new(),
             gather,
             spring_rhs: vec![Vec3::zeros(); pairs.len()],
             spring_block: vec![Block::zeros(); pairs.len()],
@@ -362,6 +371,95 @@ impl ImplicitEuler {
             upper_values,
             drag: forces::AirDrag::new(n),
         }
+    }
+
+    /// The friction damper c_t of particle contact `j` with normal force `fnorm` (k δ) and
+    /// tangential speed `vt0` at the substep's start: μ f_n / max(|v_t₀|, v_stick) by the law,
+    /// or the damper `stick` set for it this substep.
+    fn friction_damping(&self, j: usize, fnorm: f64, vt0: f64) -> f64 {
+        match self.damper[j] {
+            c if c > 0.0 => c,
+            _ => self.contacts.friction[j] * fnorm.max(0.0) / vt0.max(STICK_SPEED),
+        }
+    }
+
+    /// Sets the friction damper of the particle contacts whose damper after the solve (v₁, x₁)
+    /// broke Coulomb's law, for the solve again. The damper lagged at the substep's start,
+    /// c_t = μ k δ / |u_t₀|, breaks it at long steps in two ways:
+    /// - too weak where friction could have stopped the particle within the substep,
+    ///   μ j_n ≥ h c_t |u_t₁| + m |u_t₁| (j_n = h N the normal impulse the contact law gave over
+    ///   the substep, at its end as `Contacts::add_reactions` takes it): while a particle
+    ///   slows, μ N |u_t₁|/|u_t₀| falls short of μ N and the speed decays by only tan θ/μ a
+    ///   substep on a slope (a patch on a 20° slope crept 5.3 mm at four substeps a frame).
+    ///   Such a contact is solved as stuck, c_t = μ N / v_stick;
+    /// - too strong where its force c_t |u_t₁| passes μ N by more than `RELEASE`: a particle
+    ///   speeding up, above all one stuck at the substep's start (|u_t₀| ≈ v_stick), whose
+    ///   speed otherwise grows only by the ratio of the pull to μ N a substep. Such a contact
+    ///   is solved sliding at the speed the excess would give it,
+    ///   c_t = μ N / (|u_t₁| + h (c_t |u_t₁| − μ N)/m).
+    ///
+    /// A first touch (k δ = 0 at the substep's start) keeps the law's zero friction for its
+    /// first substep: solved as stuck on its landing's impulse, the tablecloth at four substeps
+    /// draped 15.0 against the converged 12.2 (N = 40, three specimens), 13.1 without
+    /// (`docs/measurements.md`, 2026-12-25). Solved again, the springs around the contact
+    /// answer (setting the velocity after the solve instead rang the stretch modes: a sliding
+    /// patch strained 0.7 %, and the hammock's momentum balance missed by 4.8 %). A released
+    /// contact is not stuck again within the substep. Contacts on a moving collider (a rigid
+    /// body, a keyframed or deforming shape) keep the law: its surface velocity is the substep
+    /// start's, and a cloth carried by a spinning box, stuck to it, lost 3 % of the pair's
+    /// momentum balance (bar 1 %; 0.34 % with the law): the stuck damper underweights its row
+    /// in the CG's preconditioned residual, and that row's residual force is momentum the box
+    /// never feels. Returns how many changed.
+    fn stick(
+        &mut self,
+        model: &ClothModel,
+        colliders: &[crate::collider::Collider],
+        x0: &[Vec3],
+        v0: &[Vec3],
+        h: f64,
+    ) -> usize {
+        // The path check may have added contacts since the solve (too shallow to solve again).
+        self.damper.resize(self.contacts.len(), 0.0);
+        self.released.resize(self.contacts.len(), false);
+        let c = &self.contacts;
+        let mut count = 0;
+        for j in 0..c.len() {
+            let i = c.particle[j] as usize;
+            if model.pinned[i] || self.released[j] || colliders[c.collider[j] as usize].moves() {
+                continue;
+            }
+            let (n, vs, m, mu) = (
+                c.normal[j],
+                c.surface_velocity[j],
+                model.lumped_mass[i],
+                c.friction[j],
+            );
+            let (k, cn, fnorm) = contact::step_coefficients(m, c.depth[j], h, self.step_damping);
+            let (u0, u1) = (v0[i] - vs, self.velocity[i] - vs);
+            let normal = k * (c.depth[j] - n.dot(&(self.x1[i] - x0[i]))) - cn * n.dot(&u1);
+            let bound = mu * normal.max(fnorm);
+            let speed = (u1 - n * n.dot(&u1)).norm();
+            let ct = self.friction_damping(j, fnorm, (u0 - n * n.dot(&u0)).norm());
+            if bound <= 0.0 {
+                continue;
+            }
+            // A first touch is left to the law (see above).
+            let first_touch = fnorm <= 0.0;
+            if !first_touch
+                && self.damper[j] == 0.0
+                && speed > STICK_SPEED
+                && h * bound >= (ct * h + m) * speed
+            {
+                self.damper[j] = bound / STICK_SPEED;
+                count += 1;
+            } else if ct * speed > bound * (1.0 + RELEASE) {
+                let slip = speed + h * (ct * speed - bound) / m;
+                self.damper[j] = bound / slip.max(STICK_SPEED);
+                self.released[j] = true;
+                count += 1;
+            }
+        }
+        count
     }
 
     /// x₁ = x₀ + ½ h (v₀ + v₁); a pin moves at the velocity it is driven with (a body carrying
@@ -633,7 +731,9 @@ impl Solver for ImplicitEuler {
                 .for_each(|(i, delta)| *delta = elements::hinge_delta(hs, i, x0));
         }
         let (mut iterations, mut newton, mut passes, mut truncated) = (0, 0, 0, 0);
-        let (mut first_target, mut redo) = (0.0, false);
+        let (mut first_target, mut redo, mut sticks) = (0.0, false, 0);
+        self.damper.clear();
+        self.released.clear();
         let colliders = !env.colliders.is_empty();
         // Newton on M(v₁ − v₀) = h f(x₁) + h M g − h D v₁: the first iterate linearises f at x₀
         // (Baraff–Witkin's one step), or with `Linearisation::Prediction` at x₀ + h v₀ (Newton
@@ -735,6 +835,8 @@ impl Solver for ImplicitEuler {
                     copy_into(&mut self.base_velocity, &self.velocity);
                 }
             }
+            self.damper.resize(self.contacts.len(), 0.0);
+            self.released.resize(self.contacts.len(), false);
             // Contacts, linearised at x₀: f = (k δ − k n·(x₁ − x₀)) n − c (n·v₁) n with
             // c = max(2 m ω, `STEP_DAMPING` h k) (the trapezoidal rule's reflection damped), and
             // friction f_t = −c_t v_t with c_t = μ k δ / max(|v_t₀|, v_stick).
@@ -764,7 +866,7 @@ impl Solver for ImplicitEuler {
                 let vt0 = (tangent * (v0[i] - vs)).norm();
                 // A speculative contact (δ < 0: still above the surface at x₀) has no normal
                 // force to bound friction by; its friction starts with the next substep.
-                let ct = self.contacts.friction[j] * fnorm.max(0.0) / vt0.max(STICK_SPEED);
+                let ct = self.friction_damping(j, fnorm, vt0);
                 self.upper_values[d] += tangent * (h * ct);
                 self.rhs[i] -= tangent * (self.velocity[i] - vs) * (h * ct);
             }
@@ -809,12 +911,20 @@ impl Solver for ImplicitEuler {
             }
             let converged = newton >= self.newton_iterations
                 || largest.sqrt() * h <= self.newton_tolerance * model.shortest_edge;
-            if met == 0 && converged {
+            // Contacts whose friction broke Coulomb's law are solved again with the damper
+            // `stick` sets (at most `CONTACT_PASSES` more solves a substep).
+            let mut stuck = 0;
+            if met == 0 && converged && sticks < CONTACT_PASSES {
+                self.predict(model, x0, v0, h);
+                stuck = self.stick(model, env.colliders, x0, v0, h);
+                sticks += 1;
+            }
+            if met == 0 && stuck == 0 && converged {
                 break;
             }
             // Converged but for the contacts: the same solve with the new set. Otherwise the
             // next Newton iterate, with the new set.
-            redo = met > 0 && converged;
+            redo = (met > 0 || stuck > 0) && converged;
         }
         // Warm start of the next substep: this substep's whole Δv.
         self.dv

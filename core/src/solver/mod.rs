@@ -485,11 +485,11 @@ pub enum Linearisation {
     /// iterate from v₁ = v₀, at the same cost. The folds' friction stays linearised at x₀ (a
     /// slider sticking there can look slipping at the prediction, and the cloth would never
     /// settle), and a substep whose prediction stretches the cloth far is linearised at x₀.
-    /// The default: at 12 substeps it drapes the tablecloth as near the converged drape as
+    /// The default. At 12 substeps it draped the tablecloth as near the converged drape as
     /// `Start` at 16 or nearer, at 0.84–1.0× the CPU time (N = 40, three specimens: 12.42
     /// against 12.73, converged 12.24; N = 80: 9.58 against 9.61), but N = 20 (12 cm elements)
-    /// falls into a stiff fold mode, 31.2 against `Start`'s 17.9, converged 16.9
-    /// (`docs/measurements.md`, 2026-12-25).
+    /// fell into a stiff fold mode, 31.2 against `Start`'s 17.9, converged 16.9; at the default
+    /// 4 substeps N = 20 drapes 21.2 (`docs/measurements.md`, 2026-12-25).
     #[default]
     Prediction,
 }
@@ -523,7 +523,9 @@ fn by_serde_name<'de, T: Deserialize<'de>>(name: &'de str) -> Option<T> {
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
     pub method: Method,
-    /// Substeps per frame (each halved where it changes a strain too fast, below).
+    /// Substeps per frame (each halved where it changes a strain too fast, below). The default,
+    /// 4, is `implicit`'s; the other methods are stable or accurate at other counts
+    /// (`docs/model.md`, "Solvers").
     pub substeps: usize,
     /// A substep that changes any stretch strain (l/l₀ − 1 of a yarn or an edge) by more than
     /// this is taken again as two halves, each of which may be halved again, at most
@@ -554,7 +556,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             method: Method::Implicit,
-            substeps: 12,
+            substeps: 4,
             max_strain_change: 0.005,
             max_halvings: 3,
             tolerance: 1e-3,
