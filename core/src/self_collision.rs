@@ -9,7 +9,7 @@
 //! back to it, split by inverse mass (Δ = (h − s) / (1/m_p + Σ wᵢ²/mᵢ)), and the approaching
 //! normal velocity removed the same way (inelastic). Repeated a few sweeps.
 //!
-//! A particle resting on a collider (within 1.25 thicknesses of it) has no inverse mass along
+//! A particle resting on a collider (within 1.25 of the contact's gap) has no inverse mass along
 //! the collider's normal for a push into it: a layer lying on the floor carries the one above
 //! instead of being pressed into the floor's gap, where the collider pass, run before this one,
 //! cannot push it back within the substep (shock propagation, Guendelman, Bridson & Fedkiw
@@ -25,6 +25,8 @@ use crate::Vec3;
 
 /// Sweeps of the pass per substep.
 const SWEEPS: usize = 3;
+/// A particle within this many gaps of a collider rests on it (see the module's doc).
+const RESTING: f64 = 1.25;
 
 #[derive(Clone, Debug, Default)]
 pub struct SelfCollision {
@@ -184,11 +186,12 @@ impl SelfCollision {
             }
             // Each particle's move per unit of the pair's push, along n for p and −n for the
             // triangle's corners weighted by w; the push d closes the gap h − s.
-            let sup = &self.support;
-            let mp = mobility(inv_mass(p), &sup[p], n);
-            let mt = [a, b, c].map(|v| mobility(inv_mass(v), &sup[v], -n));
+            let (sup, ip, it) = (&self.support, inv_mass(p), [a, b, c].map(inv_mass));
+            let mp = mobility(ip, &sup[p], n);
+            let mt = [0, 1, 2].map(|k| mobility(it[k], &sup[[a, b, c][k]], -n));
             let denom = n.dot(&mp) - (0..3).map(|k| w[k] * w[k] * n.dot(&mt[k])).sum::<f64>();
-            if denom <= 1e-12 * (inv_mass(p) + [a, b, c].map(inv_mass).iter().sum::<f64>()) {
+            // Zero (up to rounding) where every particle is pinned or held by its support.
+            if denom <= 1e-12 * (ip + it.iter().sum::<f64>()) {
                 continue;
             }
             found += 1;
@@ -224,14 +227,19 @@ impl SelfCollision {
             self.build_neighbours(model);
         }
         let h = model.material.thickness.max(1e-4);
-        let resting = 1.25 * h;
+        // Resting: within 1.25 of the contact's gap (the cloth's thickness plus the collider's).
         self.support.clear();
         self.support.extend(state.positions.iter().map(|p| {
             colliders
                 .iter()
-                .filter(|c| c.may_touch(p, resting))
-                .map(|c| c.signed_distance(p))
-                .filter(|&(d, _)| d < resting)
+                .filter_map(|c| {
+                    let resting = RESTING * (h + c.thickness);
+                    if !c.may_touch(p, resting) {
+                        return None;
+                    }
+                    let (d, n) = c.signed_distance(p);
+                    (d < resting).then_some((d / resting, n))
+                })
                 .min_by(|a, b| a.0.total_cmp(&b.0))
                 .map_or(Vec3::zeros(), |(_, n)| n)
         }));
