@@ -518,3 +518,75 @@ fn cloth_attached_to_a_body_moves_with_it_both_ways() {
         );
     }
 }
+
+/// A thin bar (a rigid body with a 1 × 1 × 60 cm box *mesh*, 0.12 kg) thrown at 5 m/s through
+/// a free sheet in zero gravity: its edges pass between the cloth's vertices, where the
+/// edge–edge impact pass catches them, and the pair's momentum is conserved within 3 % of
+/// what they exchange. Before that pass gave the body its reaction, the cloth gained what the
+/// bar never lost, and the bar, pushed by the rest alone, sped up to 12.5 m/s (error 130 %).
+#[test]
+fn a_thin_mesh_body_through_a_sheet_conserves_momentum() {
+    let (hx, hz) = (0.005, 0.3);
+    let vertices: Vec<Vec3> = (0..8)
+        .map(|i| {
+            let pick = |bit: usize, half: f64| if i & bit == 0 { -half } else { half };
+            Vec3::new(pick(1, hx), pick(2, hx), pick(4, hz))
+        })
+        .collect();
+    // The six faces, counter-clockwise seen from outside.
+    let triangles: Vec<[u32; 3]> = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ]
+    .iter()
+    .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+    .collect();
+    let mesh = weft_core::mesh::sheet(8, 8, |u, v| Vec3::new(0.4 * u - 0.2, 0.0, 0.4 * v - 0.2));
+    let cotton = weft_core::Material::cotton();
+    let model = weft_core::ClothModel::new(&mesh, &cotton, &[], Default::default()).unwrap();
+    let mut world = weft_core::World::new(Vec3::zeros(), vec![], Default::default());
+    world.air = weft_core::Air::vacuum();
+    world.add_cloth("sheet", model);
+    world.add_bodies(&[weft_core::BodyDesc {
+        name: "bar".into(),
+        shape: weft_core::ColliderShape::Mesh {
+            vertices,
+            triangles,
+        },
+        translation: Vec3::new(0.026, 0.05, 0.0),
+        rotation: Vec3::zeros(),
+        linear_velocity: Vec3::new(0.0, -5.0, 0.0),
+        angular_velocity: Vec3::zeros(),
+        density: 2000.0,
+        friction: 0.5,
+        restitution: 0.0,
+        dynamic: true,
+    }]);
+    let mb = world.bodies.as_ref().unwrap().mass(0);
+    let momenta = |w: &weft_core::World| {
+        let c = &w.cloths[0];
+        let cloth: Vec3 = c
+            .state
+            .velocities
+            .iter()
+            .zip(&c.model.lumped_mass)
+            .map(|(v, m)| v * *m)
+            .sum();
+        (cloth, w.bodies.as_ref().unwrap().velocity(0).0 * mb)
+    };
+    let (c0, b0) = momenta(&world);
+    for _ in 0..10 {
+        world.step_frame(0.04).unwrap();
+    }
+    let (c1, b1) = momenta(&world);
+    let (cloth, bar) = (c1 - c0, b1 - b0);
+    assert!(bar.y > 0.05, "the sheet must have slowed the bar: {bar:?}");
+    assert!(
+        (cloth + bar).norm() < 0.03 * bar.norm(),
+        "cloth gained {cloth:?}, bar {bar:?}"
+    );
+}

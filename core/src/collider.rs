@@ -738,7 +738,9 @@ pub fn resolve_contacts(
 /// in Bridson, Fedkiw & Anderson 2002). At the first such time the cloth edge's side of the
 /// collider edge is known, and the cloth edge's ends are pushed along the pair's normal until
 /// its crossing point ends `gap` on that side (weighted by the crossing's position, pinned ends
-/// held), their velocity into the collider's edge removed. Returns the number of impacts.
+/// held), their velocity into the collider's edge removed; a body collider takes the opposite
+/// impulse in `reactions`. Returns the number of impacts.
+#[allow(clippy::too_many_arguments)]
 pub fn resolve_edge_impacts(
     colliders: &[Collider],
     edges: (&[u32], &[u32]),
@@ -746,11 +748,13 @@ pub fn resolve_edge_impacts(
     positions: &mut [Vec3],
     velocities: &mut [Vec3],
     pinned: &[bool],
+    masses: &[f64],
     cloth_thickness: f64,
+    mut reactions: Option<&mut [crate::contact::Reaction]>,
 ) -> usize {
     let mut impacts = 0;
     let (lo, hi) = bounds(previous.iter().chain(positions.iter()));
-    for c in colliders.iter().filter(|c| c.moves()) {
+    for (ci, c) in colliders.iter().enumerate().filter(|(_, c)| c.moves()) {
         let gap = cloth_thickness + c.thickness;
         let Some(moving) = c.moving_edges() else {
             continue;
@@ -813,6 +817,12 @@ pub fn resolve_edge_impacts(
                     let un = (velocities[*k] - vq).dot(&n);
                     if un < 0.0 {
                         velocities[*k] -= n * un;
+                        // What the cloth took, the collider gives (a body feels it).
+                        if let Some(r) = reactions.as_deref_mut() {
+                            let j = n * (-un * masses[*k]);
+                            r[ci].impulse -= j;
+                            r[ci].angular_impulse -= (positions[*k] - c.translation).cross(&j);
+                        }
                     }
                 }
                 impacts += 1;

@@ -358,7 +358,9 @@ pub(crate) fn finish_substep(
         &mut state.positions,
         &mut state.velocities,
         &model.pinned,
+        &model.lumped_mass,
         model.material.thickness,
+        reactions.as_deref_mut().map(|r| r.as_mut_slice()),
     );
     StepStats {
         substeps: 1,
