@@ -448,6 +448,19 @@ fn the_flag_flies_and_flutters_in_gusty_wind() {
     assert_eq!(a, b, "the same gusts every bake");
 }
 
+/// The momentum of the first cloth and of the first body (of mass `body_mass`), N·s.
+fn cloth_and_body_momentum(w: &weft_core::World, body_mass: f64) -> (Vec3, Vec3) {
+    let c = &w.cloths[0];
+    let cloth = c
+        .state
+        .velocities
+        .iter()
+        .zip(&c.model.lumped_mass)
+        .map(|(v, m)| v * *m)
+        .sum();
+    (cloth, w.bodies.as_ref().unwrap().velocity(0).0 * body_mass)
+}
+
 /// A sheet carried by a box (one edge attached) as both fall and the box spins: the carried
 /// particles stay where they were on the box, and the pair's momentum changes by gravity alone
 /// (what the sheet pulls, the box feels), within 1 %.
@@ -484,15 +497,8 @@ fn cloth_attached_to_a_body_moves_with_it_both_ways() {
     let b = world.bodies.as_ref().unwrap();
     let (mb, mc) = (b.mass(0), world.cloths[0].model.total_mass());
     let momentum = |w: &weft_core::World| {
-        let c = &w.cloths[0];
-        let cloth: Vec3 = c
-            .state
-            .velocities
-            .iter()
-            .zip(&c.model.lumped_mass)
-            .map(|(v, m)| v * *m)
-            .sum();
-        cloth + w.bodies.as_ref().unwrap().velocity(0).0 * mb
+        let (cloth, body) = cloth_and_body_momentum(w, mb);
+        cloth + body
     };
     // The carried particles move with the box from the first substep on.
     world.step_frame(0.04).unwrap();
@@ -567,22 +573,11 @@ fn a_thin_mesh_body_through_a_sheet_conserves_momentum() {
         dynamic: true,
     }]);
     let mb = world.bodies.as_ref().unwrap().mass(0);
-    let momenta = |w: &weft_core::World| {
-        let c = &w.cloths[0];
-        let cloth: Vec3 = c
-            .state
-            .velocities
-            .iter()
-            .zip(&c.model.lumped_mass)
-            .map(|(v, m)| v * *m)
-            .sum();
-        (cloth, w.bodies.as_ref().unwrap().velocity(0).0 * mb)
-    };
-    let (c0, b0) = momenta(&world);
+    let (c0, b0) = cloth_and_body_momentum(&world, mb);
     for _ in 0..10 {
         world.step_frame(0.04).unwrap();
     }
-    let (c1, b1) = momenta(&world);
+    let (c1, b1) = cloth_and_body_momentum(&world, mb);
     let (cloth, bar) = (c1 - c0, b1 - b0);
     assert!(bar.y > 0.05, "the sheet must have slowed the bar: {bar:?}");
     assert!(
