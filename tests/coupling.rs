@@ -478,20 +478,22 @@ fn cloth_attached_to_a_body_moves_with_it_both_ways() {
     let mut world = weft_core::World::new(Vec3::new(0.0, -9.81, 0.0), vec![], Default::default());
     world.air = weft_core::Air::vacuum();
     world.add_cloth("cape", model);
-    world.add_bodies(&[weft_core::BodyDesc {
-        name: "box".into(),
-        shape: weft_core::ColliderShape::Box {
-            half_extents: Vec3::new(0.1, 0.1, 0.3),
-        },
-        translation: Vec3::new(0.0, 1.0, 0.0),
-        rotation: Vec3::zeros(),
-        linear_velocity: Vec3::new(1.0, 2.0, 0.0),
-        angular_velocity: Vec3::new(0.0, 0.0, 3.0),
-        density: 100.0,
-        friction: 0.5,
-        restitution: 0.0,
-        dynamic: true,
-    }]);
+    world
+        .add_bodies(&[weft_core::BodyDesc {
+            name: "box".into(),
+            shape: weft_core::ColliderShape::Box {
+                half_extents: Vec3::new(0.1, 0.1, 0.3),
+            },
+            translation: Vec3::new(0.0, 1.0, 0.0),
+            rotation: Vec3::zeros(),
+            linear_velocity: Vec3::new(1.0, 2.0, 0.0),
+            angular_velocity: Vec3::new(0.0, 0.0, 3.0),
+            density: 100.0,
+            friction: 0.5,
+            restitution: 0.0,
+            dynamic: true,
+        }])
+        .unwrap();
     let particles: Vec<usize> = edge.iter().map(|&p| p as usize).collect();
     world.attach(0, &particles, 0).unwrap();
     let b = world.bodies.as_ref().unwrap();
@@ -557,21 +559,23 @@ fn a_thin_mesh_body_through_a_sheet_conserves_momentum() {
     let mut world = weft_core::World::new(Vec3::zeros(), vec![], Default::default());
     world.air = weft_core::Air::vacuum();
     world.add_cloth("sheet", model);
-    world.add_bodies(&[weft_core::BodyDesc {
-        name: "bar".into(),
-        shape: weft_core::ColliderShape::Mesh {
-            vertices,
-            triangles,
-        },
-        translation: Vec3::new(0.026, 0.05, 0.0),
-        rotation: Vec3::zeros(),
-        linear_velocity: Vec3::new(0.0, -5.0, 0.0),
-        angular_velocity: Vec3::zeros(),
-        density: 2000.0,
-        friction: 0.5,
-        restitution: 0.0,
-        dynamic: true,
-    }]);
+    world
+        .add_bodies(&[weft_core::BodyDesc {
+            name: "bar".into(),
+            shape: weft_core::ColliderShape::Mesh {
+                vertices,
+                triangles,
+            },
+            translation: Vec3::new(0.026, 0.05, 0.0),
+            rotation: Vec3::zeros(),
+            linear_velocity: Vec3::new(0.0, -5.0, 0.0),
+            angular_velocity: Vec3::zeros(),
+            density: 2000.0,
+            friction: 0.5,
+            restitution: 0.0,
+            dynamic: true,
+        }])
+        .unwrap();
     let mb = world.bodies.as_ref().unwrap().mass(0);
     let (c0, b0) = cloth_and_body_momentum(&world, mb);
     for _ in 0..10 {

@@ -28,7 +28,9 @@ pub fn world(loaded: &LoadedScene) -> World {
             world.cloths.last_mut().unwrap().self_collision = Some(Default::default());
         }
     }
-    world.add_bodies(&loaded.bodies);
+    world
+        .add_bodies(&loaded.bodies)
+        .expect("scene meshes are checked to have triangles when the scene is built");
     for (k, c) in loaded.cloths.iter().enumerate() {
         for (body, particles) in &c.attached {
             let particles: Vec<usize> = particles.iter().map(|&p| p as usize).collect();

@@ -70,8 +70,10 @@ fn from_rapier(v: Vector) -> Vec3 {
     Vec3::new(v.x as f64, v.y as f64, v.z as f64)
 }
 
-pub(crate) fn rapier_shape(shape: &ColliderShape) -> ColliderBuilder {
-    match shape {
+/// The rapier collider of a shape; rapier refuses a mesh only where it has no triangles (or,
+/// with topology checks, which weft does not ask for, a broken one), and says why.
+pub(crate) fn rapier_shape(shape: &ColliderShape) -> Result<ColliderBuilder, String> {
+    Ok(match shape {
         ColliderShape::Plane { normal } => {
             ColliderBuilder::new(SharedShape::halfspace(to_rapier(&normal.normalize())))
         }
@@ -91,14 +93,25 @@ pub(crate) fn rapier_shape(shape: &ColliderShape) -> ColliderBuilder {
             vertices,
             triangles,
         } => ColliderBuilder::trimesh(vertices.iter().map(to_rapier).collect(), triangles.clone())
-            .unwrap_or_else(|_| ColliderBuilder::ball(0.0)),
-    }
+            .map_err(|e| {
+                format!(
+                    "rapier refuses its mesh ({} vertices, {} triangles): {e}",
+                    vertices.len(),
+                    triangles.len()
+                )
+            })?,
+    })
 }
 
 impl Bodies {
     /// Builds the rapier world: the bodies, and the scene's static colliders as fixed bodies so
-    /// that bodies rest on them too. Appends one weft collider per body to `colliders`.
-    pub fn new(gravity: Vec3, descs: &[BodyDesc], colliders: &mut Vec<Collider>) -> Self {
+    /// that bodies rest on them too. Appends one weft collider per body to `colliders`. A shape
+    /// rapier cannot build is an error naming its body or collider.
+    pub fn new(
+        gravity: Vec3,
+        descs: &[BodyDesc],
+        colliders: &mut Vec<Collider>,
+    ) -> Result<Self, String> {
         let mut world = PhysicsWorld::new();
         world.gravity = to_rapier(&gravity);
         let mut kinematic = Vec::new();
@@ -112,7 +125,9 @@ impl Bodies {
             let (h, _) = world.insert(
                 body.translation(to_rapier(&c.translation()))
                     .rotation(to_rapier(&c.rotation())),
-                rapier_shape(&c.shape).friction(c.friction.unwrap_or(0.5) as f32),
+                rapier_shape(&c.shape)
+                    .map_err(|e| format!("collider `{}`: {e}", c.name))?
+                    .friction(c.friction.unwrap_or(0.5) as f32),
             );
             if keyed {
                 kinematic.push((i, h));
@@ -135,6 +150,7 @@ impl Bodies {
             let (h, _) = world.insert(
                 body,
                 rapier_shape(&d.shape)
+                    .map_err(|e| format!("body `{}`: {e}", d.name))?
                     .density(d.density as f32)
                     .friction(d.friction as f32)
                     .restitution(d.restitution as f32),
@@ -146,14 +162,14 @@ impl Bodies {
             colliders.push(c);
             indices.push(colliders.len() - 1);
         }
-        Bodies {
+        Ok(Bodies {
             world,
             handles,
             kinematic,
             received: vec![Vec3::zeros(); indices.len()],
             colliders: indices,
             steps: 0,
-        }
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -264,5 +280,41 @@ impl Bodies {
         self.world.integration_parameters.dt = h as f32;
         self.world.step();
         self.steps += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A body whose mesh rapier refuses (no triangles) is an error that names it, not a body
+    /// of zero size; the world is left as it was.
+    #[test]
+    fn a_body_rapier_cannot_build_is_an_error_naming_it() {
+        let empty = ColliderShape::Mesh {
+            vertices: vec![Vec3::zeros(), Vec3::x(), Vec3::y()],
+            triangles: Vec::new(),
+        };
+        let desc = BodyDesc {
+            name: "crate".into(),
+            shape: empty,
+            translation: Vec3::zeros(),
+            rotation: Vec3::zeros(),
+            linear_velocity: Vec3::zeros(),
+            angular_velocity: Vec3::zeros(),
+            density: 500.0,
+            friction: 0.5,
+            restitution: 0.0,
+            dynamic: true,
+        };
+        let mut world =
+            crate::World::new(Vec3::new(0.0, -9.81, 0.0), Vec::new(), Default::default());
+        let err = world.add_bodies(&[desc]).unwrap_err();
+        assert!(
+            err.starts_with("body `crate`: rapier refuses its mesh"),
+            "{err}"
+        );
+        assert!(err.contains("0 triangles"), "{err}");
+        assert!(world.colliders.is_empty());
     }
 }

@@ -372,12 +372,16 @@ impl World {
     }
 
     /// Adds rigid bodies (a rapier world is built only if there are any); each gets a collider
-    /// the cloth touches.
-    pub fn add_bodies(&mut self, bodies: &[BodyDesc]) {
+    /// the cloth touches. A shape rapier cannot build (a mesh with no triangles) is an error
+    /// naming its body or collider, and the world is left without bodies.
+    pub fn add_bodies(&mut self, bodies: &[BodyDesc]) -> Result<(), String> {
         if bodies.is_empty() {
-            return;
+            return Ok(());
         }
-        self.bodies = Some(Bodies::new(self.gravity, bodies, &mut self.colliders));
+        let mut colliders = self.colliders.clone();
+        self.bodies = Some(Bodies::new(self.gravity, bodies, &mut colliders)?);
+        self.colliders = colliders;
+        Ok(())
     }
 
     /// Carries `particles` of cloth `cloth` (pinned in its model) on rigid body `body` (added by

@@ -106,7 +106,10 @@ fn build(
     builder.edge_softness = softness;
     let handle = world.insert_soft_body(builder);
     for c in env.colliders {
-        let shape = crate::bodies::rapier_shape(&c.shape);
+        // A mesh rapier refuses has no triangles: no surface to collide with.
+        let Ok(shape) = crate::bodies::rapier_shape(&c.shape) else {
+            continue;
+        };
         world.insert(
             RigidBodyBuilder::fixed()
                 .translation(to_rapier(&c.translation()))
