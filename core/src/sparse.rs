@@ -8,6 +8,25 @@ use crate::Vec3;
 
 pub type Block = Matrix3<f64>;
 
+/// A block of a Gauss–Seidel triangle in single precision, column-major as `Block`: the sweeps,
+/// which stream the triangles and are most of a solve, read half the bytes (at N = 160 A's
+/// off-diagonal blocks no longer fit the 32 MiB L3 in double precision; they do in single).
+/// L and U are rounded from the same blocks, so L = Uᵀ still: CG solves the system with A's
+/// off-diagonal blocks rounded to 24 bits (relative 6e-8), its right-hand side in double.
+type Block32 = [f32; 9];
+
+fn single(b: &Block) -> Block32 {
+    let mut out = [0.0f32; 9];
+    for (o, v) in out.iter_mut().zip(b.as_slice()) {
+        *o = *v as f32;
+    }
+    out
+}
+
+fn double(b: &Block32) -> Block {
+    Block::from_iterator(b.iter().map(|&v| v as f64))
+}
+
 /// Rows handed to one rayon task: large enough to amortise the task, small enough to balance.
 const ROWS_PER_TASK: usize = 1024;
 /// Shortest run of particles (or elements) worth splitting across threads (below it, one thread
@@ -165,7 +184,7 @@ impl<T: Copy + Default> Lists<T> {
 
 #[cfg(target_arch = "x86_64")]
 mod fma {
-    use super::{Block, GaussSeidel, Triangle};
+    use super::{Block, Block32, GaussSeidel, Triangle};
     use crate::Vec3;
     use std::arch::x86_64::*;
 
@@ -187,6 +206,25 @@ mod fma {
         }
     }
 
+    /// `block_times` for a single-precision block, widened to double as it loads (the third
+    /// column masked as there).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn block32_times(b: &Block32, x: &Vec3, acc: __m256d) -> __m256d {
+        // SAFETY: the loads read b[0..4] and b[3..7], inside the block's 9 entries; the masked
+        // one reads b[6..9] only.
+        unsafe {
+            let p = b.as_ptr();
+            let third = _mm_set_epi32(0, -1, -1, -1);
+            let first = _mm256_cvtps_pd(_mm_loadu_ps(p));
+            let second = _mm256_cvtps_pd(_mm_loadu_ps(p.add(3)));
+            let third = _mm256_cvtps_pd(_mm_maskload_ps(p.add(6), third));
+            let acc = _mm256_fmadd_pd(first, _mm256_set1_pd(x.x), acc);
+            let acc = _mm256_fmadd_pd(second, _mm256_set1_pd(x.y), acc);
+            _mm256_fmadd_pd(third, _mm256_set1_pd(x.z), acc)
+        }
+    }
+
     /// Σ blocks x[col − offset] over row `a` of a triangle, in two chains (the even blocks and
     /// the odd: one chain would wait on its fused adds' latency).
     #[inline]
@@ -196,12 +234,12 @@ mod fma {
         let (mut even, mut odd) = (_mm256_setzero_pd(), _mm256_setzero_pd());
         let mut j = 0;
         while j + 1 < blocks.len() {
-            even = block_times(&blocks[j], &x[cols[j] as usize - offset], even);
-            odd = block_times(&blocks[j + 1], &x[cols[j + 1] as usize - offset], odd);
+            even = block32_times(&blocks[j], &x[cols[j] as usize - offset], even);
+            odd = block32_times(&blocks[j + 1], &x[cols[j + 1] as usize - offset], odd);
             j += 2;
         }
         if j < blocks.len() {
-            even = block_times(&blocks[j], &x[cols[j] as usize - offset], even);
+            even = block32_times(&blocks[j], &x[cols[j] as usize - offset], even);
         }
         _mm256_add_pd(even, odd)
     }
@@ -386,12 +424,12 @@ fn row_sum(tri: &Triangle, a: usize, x: &[Vec3], offset: usize) -> Vec3 {
     let (mut even, mut odd) = (Vec3::zeros(), Vec3::zeros());
     let mut j = 0;
     while j + 1 < blocks.len() {
-        even += blocks[j] * x[cols[j] as usize - offset];
-        odd += blocks[j + 1] * x[cols[j + 1] as usize - offset];
+        even += double(&blocks[j]) * x[cols[j] as usize - offset];
+        odd += double(&blocks[j + 1]) * x[cols[j + 1] as usize - offset];
         j += 2;
     }
     if j < blocks.len() {
-        even += blocks[j] * x[cols[j] as usize - offset];
+        even += double(&blocks[j]) * x[cols[j] as usize - offset];
     }
     even + odd
 }
@@ -503,7 +541,7 @@ struct Triangle {
     cols: Vec<u32>,
     sources: Vec<u32>,
     lower: bool,
-    blocks: Vec<Block>,
+    blocks: Vec<Block32>,
 }
 
 impl Triangle {
@@ -526,7 +564,7 @@ impl Triangle {
             }
             t.start.push(t.sources.len() as u32);
         }
-        t.blocks = vec![Block::zeros(); t.sources.len()];
+        t.blocks = vec![[0.0; 9]; t.sources.len()];
         t
     }
 
@@ -538,12 +576,12 @@ impl Triangle {
             .with_min_len(4 * MIN_PAR_LEN)
             .for_each(|(b, &s)| {
                 let u = &upper[s as usize];
-                *b = if lower { u.transpose() } else { *u };
+                *b = single(&if lower { u.transpose() } else { *u });
             });
     }
 
     #[inline]
-    fn row(&self, a: usize) -> (&[Block], &[u32]) {
+    fn row(&self, a: usize) -> (&[Block32], &[u32]) {
         let (s, e) = (self.start[a] as usize, self.start[a + 1] as usize);
         (&self.blocks[s..e], &self.cols[s..e])
     }
@@ -827,7 +865,9 @@ mod tests {
             for slot in p.row_start[i] as usize..p.row_start[i + 1] as usize {
                 let j = p.cols[slot] as usize;
                 if j < i {
-                    let b = Block::from_fn(|r, c| entry(9 * (i * 131 + j) + 3 * r + c));
+                    // Exact in f32, as the Gauss–Seidel triangles keep their blocks.
+                    let b =
+                        Block::from_fn(|r, c| entry(9 * (i * 131 + j) + 3 * r + c) as f32 as f64);
                     values[slot] = b;
                     // Row j's block at column i (rows, not particles: `p` may be renumbered).
                     let row = p.row_start[j] as usize..p.row_start[j + 1] as usize;
