@@ -378,10 +378,18 @@ impl World {
         if bodies.is_empty() {
             return Ok(());
         }
-        let mut colliders = self.colliders.clone();
-        self.bodies = Some(Bodies::new(self.gravity, bodies, &mut colliders)?);
-        self.colliders = colliders;
-        Ok(())
+        // Bodies::new appends the bodies' colliders; on an error they are dropped again.
+        let scene_colliders = self.colliders.len();
+        match Bodies::new(self.gravity, bodies, &mut self.colliders) {
+            Ok(b) => {
+                self.bodies = Some(b);
+                Ok(())
+            }
+            Err(e) => {
+                self.colliders.truncate(scene_colliders);
+                Err(e)
+            }
+        }
     }
 
     /// Carries `particles` of cloth `cloth` (pinned in its model) on rigid body `body` (added by
