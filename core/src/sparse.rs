@@ -580,6 +580,15 @@ impl Triangle {
             });
     }
 
+    /// Whether the blocks are bit for bit those `copy` would make from `upper` (a debug check).
+    fn holds(&self, upper: &[Block]) -> bool {
+        self.blocks.iter().zip(&self.sources).all(|(b, &s)| {
+            let u = &upper[s as usize];
+            let c = single(&if self.lower { u.transpose() } else { *u });
+            b.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits())
+        })
+    }
+
     #[inline]
     fn row(&self, a: usize) -> (&[Block32], &[u32]) {
         let (s, e) = (self.start[a] as usize, self.start[a + 1] as usize);
@@ -590,7 +599,10 @@ impl Triangle {
 impl GaussSeidel {
     /// L, D, U and D⁻¹ from A's blocks on and above the diagonal, `upper` (numbered as
     /// `upper_sources(p)`, given as `upper_of`), of the renumbered pattern `p`; a pinned row's
-    /// D and D⁻¹ are zero (its unknown is held at zero, its couplings ignored).
+    /// D and D⁻¹ are zero (its unknown is held at zero, its couplings ignored). With
+    /// `keep_triangles`, D and D⁻¹ alone, for a system whose blocks off the diagonal are those
+    /// of the last update (a solve redone for a changed contact set: contacts touch only the
+    /// diagonal).
     pub fn update(
         &mut self,
         p: &BlockPattern,
@@ -598,9 +610,11 @@ impl GaussSeidel {
         upper_of: &[(u32, bool)],
         k: &Colouring,
         pinned: &[bool],
+        keep_triangles: bool,
     ) {
         let n = k.order.len();
         if self.lower.start.len() != n + 1 {
+            assert!(!keep_triangles, "triangles kept before they were made");
             self.lower = Triangle::new(p, k, upper_of, true);
             self.upper = Triangle::new(p, k, upper_of, false);
             self.colour_chunks = vec![0];
@@ -612,8 +626,15 @@ impl GaussSeidel {
             self.sweep_partials = vec![0.0; self.colour_chunks[k.colours()]];
             self.row_partials = vec![0.0; chunks(n)];
         }
-        self.lower.copy(upper);
-        self.upper.copy(upper);
+        if keep_triangles {
+            debug_assert!(
+                self.lower.holds(upper) && self.upper.holds(upper),
+                "triangles kept for a system whose blocks off the diagonal changed"
+            );
+        } else {
+            self.lower.copy(upper);
+            self.upper.copy(upper);
+        }
         self.diagonal.resize(n, Block::zeros());
         self.inverse.resize(n, Block::zeros());
         self.diagonal
@@ -972,7 +993,7 @@ mod tests {
         let mut pinned = vec![false; n];
         pinned[5] = true;
         let mut gs = GaussSeidel::default();
-        gs.update(&q, &upper, &sources, &k, &pinned);
+        gs.update(&q, &upper, &sources, &k, &pinned, false);
         let pinned_at = q.position[5] as usize;
         let diagonal = gs.diagonal.clone();
         // (D + L) v and (D + U) v over the colour-ordered rows, from A's own slots.
@@ -1073,5 +1094,18 @@ mod tests {
         }
         assert!((rz - sum).abs() <= 1e-12 * sum.abs());
         assert_eq!(z[pinned_at], Vec3::zeros());
+        // A diagonal changed (a contact's spring) and the triangles kept: the product is the
+        // new A's, bit for bit as a full update gives it.
+        let row = 17;
+        let d = q.diagonal[row] as usize;
+        upper[sources[d].0 as usize] += Block::identity() * 3.0;
+        gs.update(&q, &upper, &sources, &k, &pinned, true);
+        let mut fresh = GaussSeidel::default();
+        fresh.update(&q, &upper, &sources, &k, &pinned, false);
+        let (mut kept, mut full) = (vec![Vec3::zeros(); n], vec![Vec3::zeros(); n]);
+        gs.times(&held, &mut kept);
+        fresh.times(&held, &mut full);
+        assert_eq!(kept, full);
+        assert_ne!(kept, times, "the diagonal's change reached the product");
     }
 }

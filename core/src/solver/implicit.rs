@@ -623,11 +623,13 @@ impl ImplicitEuler {
     /// larger. Returns the iterations, the target, and whether it stopped at `max_iterations`
     /// with its residual still over `TRUNCATED` times the target's. Against block-Jacobi it
     /// takes half the iterations (the tablecloth: 1.9–2.1× fewer at N = 40 to 160) at about
-    /// 1.7× the time an iteration (`docs/measurements.md`, 2026-12-24).
-    fn solve(&mut self, pinned: &[bool], floor: f64) -> (usize, f64, bool) {
+    /// 1.7× the time an iteration (`docs/measurements.md`, 2026-12-24). A `redo` (the last
+    /// solve's system with another contact set) changed only the diagonal blocks, so the
+    /// sweeps keep their triangles.
+    fn solve(&mut self, pinned: &[bool], floor: f64, redo: bool) -> (usize, f64, bool) {
         let (p, k) = (&self.pattern, &self.colouring);
         let gs = &mut self.gauss_seidel;
-        gs.update(p, &self.upper_values, &self.gather.source, k, pinned);
+        gs.update(p, &self.upper_values, &self.gather.source, k, pinned, redo);
         // The residual of the warm start, b − A Δv (pinned rows zero), in colour order, and
         // r̂ = (D + L)⁻¹ r, the residual of the split system.
         filter(&mut self.dv, pinned);
@@ -883,7 +885,7 @@ impl Solver for ImplicitEuler {
             } else {
                 VELOCITY_FLOOR * VELOCITY_FLOOR * model.total_mass()
             };
-            let (its, target, cut_short) = self.solve(&model.pinned, floor);
+            let (its, target, cut_short) = self.solve(&model.pinned, floor, redo);
             iterations += its;
             truncated += usize::from(cut_short);
             if newton == 0 && !redo {
@@ -1255,6 +1257,7 @@ mod tests {
                 source,
                 &solver.colouring,
                 &vec![false; n],
+                false,
             );
             gs.times(&dp, &mut ap);
             solver.colouring.scatter(&ap, &mut av);
